@@ -54,6 +54,10 @@ import numpy as np
 from fem_soil import contact
 
 REACTION_MODELS = ("combined", "fee", "elastic")
+# where the contact law runs inside Newton: "symbolic" (C++, fem_soil.symbolic_contact;
+# default) or "python" (the force and analytic-Jacobian user functions below: the
+# straightforward reference the symbolic path is tested against)
+CONTACT_BACKENDS = ("symbolic", "python")
 SURFACE_EVERY = 0.05    # s between stored snapshots of the cut surface
 _UP = np.array([0.0, 1.0])
 
@@ -86,10 +90,15 @@ class SoilCoupling:
 
     def __init__(self, reduced, surface, material, width: float, reaction: str = "combined",
                  rock=None, cutting_force=None, bearing_pressure=None,
-                 settings: ContactSettings | None = None, capacity: float = math.inf):
+                 settings: ContactSettings | None = None, capacity: float = math.inf,
+                 backend: str = "symbolic"):
         if reaction not in REACTION_MODELS:
             raise ValueError(f"soil_model: {reaction!r} unknown (allowed: "
                              f"{', '.join(REACTION_MODELS)})")
+        if backend not in CONTACT_BACKENDS:
+            raise ValueError(f"contact_backend: {backend!r} unknown (allowed: "
+                             f"{', '.join(CONTACT_BACKENDS)})")
+        self.backend = backend
         self.reduced = reduced
         self.surface = surface
         self.material = material
@@ -135,12 +144,28 @@ class SoilCoupling:
         stiff[3:, 3:] = np.diag(omega ** 2)
         damp[3:, 3:] = np.diag(2.0 * zeta * omega)
         self._size = size
+        self._mbs = mbs
+        if self.backend == "symbolic":
+            from fem_soil.symbolic_contact import SymbolicContactPoint
+            self.soil_object = mbs.AddObject(eii.ObjectGenericODE2(
+                nodeNumbers=[self.modal_node], massMatrix=mass[3:, 3:],
+                stiffnessMatrix=stiff[3:, 3:], dampingMatrix=damp[3:, 3:],
+                visualization=eii.VObjectGenericODE2(show=False)))
+            self._compiled = [SymbolicContactPoint(k, self.reaction, self.settings, self.rock,
+                                                   n_modes=n) for k in range(3)]
+            mid = mbs.AddMarker(eii.MarkerKinematicTreeRigid(
+                objectNumber=handles.tree, linkNumber=2,
+                localPosition=[float(self._local[1][0]), float(self._local[1][1]), 0.0]))
+            for point, marker in zip(self._compiled, (handles.tip_marker, mid,
+                                                      handles.heel_marker)):
+                point.build(mbs, marker, self.modal_node)
+            return self.soil_object
+        self._compiled = None
         self.soil_object = mbs.AddObject(eii.ObjectGenericODE2(
             nodeNumbers=[handles.node, self.modal_node], massMatrix=mass,
             stiffnessMatrix=stiff, dampingMatrix=damp,
             forceUserFunction=self._force_uf, jacobianUserFunction=self._jacobian_uf,
             visualization=eii.VObjectGenericODE2(show=False)))
-        self._mbs = mbs
         return self.soil_object
 
     # ------------------------------------------------------------------ kinematics (fast)
@@ -315,6 +340,9 @@ class SoilCoupling:
                                c_rock=self.rock.damping if self.rock is not None else 0.0,
                                u=shape @ eta))
         self._frozen = dict(points=points)
+        if self._compiled is not None:
+            for point, pt in zip(self._compiled, points):
+                point.set_frozen(pt)
 
     def depth_of_cut(self, point) -> float:
         """Depth of a point below the intact surface within the look-ahead on both sides (m)."""

@@ -37,6 +37,8 @@ class RunConfig:
     surface_profile: tuple = ()           # cut-surface heights (m) left by earlier cycles
     imported_soil: tuple = ()             # (kind, (paths...), units, rho): an ANSYS or Abaqus
     #                                       soil body instead of the built-in mesh
+    contact_backend: str = "symbolic"     # symbolic (C++) | python: where the contact law
+    #                                       runs inside Newton (fem_soil.coupling)
 
 
 def soil_material(scenario: Scenario, config: RunConfig) -> SoilMaterial:
@@ -193,7 +195,7 @@ def build_soil(scenario: Scenario, config: RunConfig, params: ExcavatorParameter
     return SoilCoupling(reduced, cut_surface, material, params.bucket_width,
                         reaction=config.soil_model, rock=rock,
                         cutting_force=cutting_resistance, bearing_pressure=heel_bearing,
-                        capacity=params.bucket_capacity)
+                        capacity=params.bucket_capacity, backend=config.contact_backend)
 
 
 def build_supervisor(scenario: Scenario, config: RunConfig, params: ExcavatorParameters,
