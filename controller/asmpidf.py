@@ -122,6 +122,15 @@ def fuzzy_compensator(s, fuzzy_gain, s_range) -> np.ndarray:
     return np.asarray(fuzzy_gain, dtype=float) * (w @ FUZZY_OUTPUTS) / w.sum(axis=-1)
 
 
+def fuzzy_boundary_layer(s, fuzzy_gain, s_range) -> np.ndarray:
+    """:func:`fuzzy_compensator` in closed form, fuzzy_gain * clip(s / s_range, -1, 1) (N m):
+    neighbouring triangular sets sum to one and the singleton outputs sit at the peaks, so
+    the centre of gravity is linear between peaks (tests/test_controller.py checks both agree
+    to 1e-12).  The controller uses this form: the five-rule evaluation cost ~40 us a step
+    (issue 7 profile)."""
+    return fuzzy_gain * np.clip(s / s_range, -1.0, 1.0)
+
+
 # --------------------------------------------------------------------------------------------
 # robust modification of the gain laws
 
@@ -223,7 +232,7 @@ class ASMPIDF:
         self._s = self._de + self.k1 * self._e + self.k2 * self._int
         kp, ki, kd = self._k
         self._u_pid = kp * self._e + ki * self._int + kd * self._de
-        self._u_f = fuzzy_compensator(self._s, self.fuzzy_gain, self.s_range)
+        self._u_f = fuzzy_boundary_layer(self._s, self.fuzzy_gain, self.s_range)
         self._u_raw = self._u_pid + self._u_f
 
     # ---- control law -----------------------------------------------------------------------
@@ -238,7 +247,7 @@ class ASMPIDF:
         s = de + self.k1 * e + self.k2 * integ                       # Eq. 10
         kp, ki, kd = self._k
         u = kp * e + ki * integ + kd * de                            # Eq. 14
-        u = u + fuzzy_compensator(s, self.fuzzy_gain, self.s_range)  # Eq. 13, 27
+        u = u + fuzzy_boundary_layer(s, self.fuzzy_gain, self.s_range)  # Eq. 13, 27
         return saturate(u, self.torque_limit)
 
     def advance(self, t: float, q, dq, ref, h: float) -> None:

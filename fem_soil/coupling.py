@@ -85,6 +85,13 @@ class ContactSettings:
     bucket_mass: float = 9.08            # kg, Table 1 (the mass on the contact spring)
 
 
+def _inverse2(C: np.ndarray) -> np.ndarray:
+    """Inverse of a 2x2 matrix in closed form (np.linalg.inv costs ~15 us a call)."""
+    a, b, c, d = C[0, 0], C[0, 1], C[1, 0], C[1, 1]
+    det = a * d - b * c
+    return np.array([[d, -b], [-c, a]]) / det
+
+
 class SoilCoupling:
     """The soil side of a Simulation: reduced FE body, cut surface, rock, reaction model."""
 
@@ -292,7 +299,7 @@ class SoilCoupling:
                 continue
             if info["slipping"][k]:
                 # plastic: the elastic deformation is the one that carries the yield force
-                self._delta[k] = -np.linalg.solve(pt["K"], soil_force)
+                self._delta[k] = -(pt["C"] @ soil_force)
                 volume = self.surface.cut(pt["r"], info["r"][k])
                 if k == 0:
                     self.removed_volume += volume
@@ -306,15 +313,22 @@ class SoilCoupling:
         phi, eta = q[:3], q[3:]
         s = self.settings
         points = []
-        for k, (pos, jac) in enumerate(self._points(phi)):
-            shape, residual, _ = self.reduced.interpolate(pos[0], pos[1])
+        kin = self._points(phi)
+        data = [self.reduced.shape_and_residual(pos[0], pos[1]) for pos, _ in kin]
+        rs = [pos - shape @ eta for (pos, _), (shape, _) in zip(kin, data)]
+        # the intact surface either side of every point, read at once (depth_of_cut)
+        la = s.cut_lookahead
+        heights = self.surface.height(np.array([[r[0] - la, r[0], r[0] + la] for r in rs]))
+        for k, (pos, jac) in enumerate(kin):
+            shape, residual = data[k]
             # only the residual flexibility goes in series: the modal part of the soil's
             # compliance is already there through eta, which -Phi^T F deforms
-            K = s.penalty * np.eye(2) if self.reaction == "fee" else \
-                np.linalg.inv(np.eye(2) / s.penalty + residual)
-            r = pos - shape @ eta
+            C = np.eye(2) / s.penalty if self.reaction == "fee" else \
+                np.eye(2) / s.penalty + residual
+            K = _inverse2(C)
+            r = rs[k]
             v = jac @ q_t[:3] - shape @ q_t[3:]
-            depth = self.depth_of_cut(r)
+            depth = max(0.0, float(heights[k].max()) - float(r[1]))   # = depth_of_cut(r)
             f_max = 0.0
             if k == 0:
                 a = min(1.0, dt / s.direction_time)
@@ -328,11 +342,11 @@ class SoilCoupling:
             f_el = -K @ delta
             norm = math.hypot(f_el[0], f_el[1])
             surface_y = float(self.surface.initial_height) if self.reaction == "elastic" \
-                else float(self.surface.height(r[0]))
+                else float(heights[k][1])                            # height(r[0])
             # contact damping: half of critical for the bucket's mass on the contact spring,
             # so the stick phase does not ring against the sampled controller
             damping = s.contact_damping_ratio * 2.0 * math.sqrt(float(K[1, 1]) * s.bucket_mass)
-            points.append(dict(phi=shape, K=K, r=r, depth=depth, f_max=f_max, delta=delta,
+            points.append(dict(phi=shape, K=K, C=C, r=r, depth=depth, f_max=f_max, delta=delta,
                                damping=damping,
                                f_dir=f_el / norm if norm > 0 else None, surface_y=surface_y,
                                k_normal=float(K[1, 1]),

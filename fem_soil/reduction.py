@@ -466,6 +466,14 @@ class ReducedSoil:
         C_eff = (w @ self._C_cells[cell]).reshape(2, 4, 2).transpose(0, 2, 1) @ w
         return phi, R_eff, C_eff
 
+    def shape_and_residual(self, x: float, y: float) -> tuple[np.ndarray, np.ndarray]:
+        """phi (2, n) and R_eff (2, 2) of :meth:`interpolate` without C_eff: the per-step
+        contact update needs only these (fem_soil.coupling)."""
+        cell, w = self._cell(float(x), float(y))
+        phi = (w @ self._phi_cells[cell]).reshape(2, -1)
+        R_eff = (w @ self._R_cells[cell]).reshape(2, 4, 2).transpose(0, 2, 1) @ w
+        return phi, R_eff
+
     def modal_force(self, x: float, y: float, F2) -> np.ndarray:
         """Generalised modal force phi^T F2 (n,), N kg^-1/2, of an in-plane force F2 = (Fx, Fy)
         in N acting on the soil at (x, y) m (spread like :meth:`interpolate`)."""

@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from controller import kinematics as K
-from controller.asmpidf import (ASMPIDF, fuzzy_compensator, memberships, table5_controller,
-                                tuned_gains)
+from controller.asmpidf import (ASMPIDF, fuzzy_boundary_layer, fuzzy_compensator, memberships,
+                                table5_controller, tuned_gains)
 from controller.baselines import ComputedTorqueController, PIDController
 from controller.factory import CONTROLLERS, make_controller
 from controller.metrics import tracking_metrics
@@ -172,6 +172,15 @@ def test_fuzzy_centre_of_gravity(s, expected):
     # gain 10 N m, universe [-2, 2] rad/s; values computed by hand (comments); float exact
     # to rounding, 1e-12 relative.
     assert fuzzy_compensator(s, 10.0, 2.0) == pytest.approx(expected, rel=1e-12, abs=1e-12)
+
+
+def test_closed_form_fuzzy_equals_centre_of_gravity():
+    # The controller's closed form (issue 7) against the five-rule COG on a dense grid across
+    # and beyond the universe, per joint gains; equal up to rounding (1e-12 of the gain).
+    s = np.linspace(-3.0, 3.0, 6001)[:, None] * np.array([0.2, 0.08, 0.11])
+    gain, s_range = np.array([300.0, 30.0, 3.0]), np.array([0.194, 0.0828, 0.110])
+    cog = fuzzy_compensator(s, gain, s_range)
+    assert np.abs(fuzzy_boundary_layer(s, gain, s_range) - cog).max() <= 1e-12 * gain.max()
 
 
 def test_memberships_by_hand():

@@ -7,11 +7,12 @@ function over joints + modes, or a massless point tied to the modes by a linear 
 fem_soil.symbolic_contact) and in the Jacobian (analytic or Exudyn's numerical one).  Each
 solves its Newton iteration to the relative tolerance 1e-6 (SolverSettings), so the two runs
 differ by what that tolerance leaves, carried along the dig by the elastic-plastic soil's
-memory.  Measured on the default mesh (tests use the coarse one): scenario 1 peak force
-2.4e-6 relative, joints 1.8e-7 rad; scenario 3 (clay) 1.2e-5 and 1.9e-4 rad; scenario 5
-(rock) 1.6e-3 and 6.8e-4 rad.  The tolerances below are ~10x the measured sand and clay
-differences: a wrong sign, a missing contact point or a missed yield would change the peak
-by percent and the joints by 1e-2 rad.
+memory.  Measured on the coarse mesh used here: scenario 1 peak force 2.1e-6 relative,
+joints 1.9e-7 rad, soil deflection 9e-5 of its peak; scenario 3 (clay) to 3.5 s 2.4e-5,
+2.6e-6 rad and 3.2e-4.  (Default mesh, whole runs: scenario 1 2.4e-6 and 1.8e-7 rad;
+scenario 3 1.2e-5 and 1.9e-4 rad; scenario 5, rock, 1.6e-3 and 6.8e-4 rad.)  The tolerances
+below are 4-10x the measured differences: a wrong sign, a missing contact point or a missed
+yield changes the peak by percent and the joints by 1e-2 rad.
 """
 from __future__ import annotations
 
@@ -43,7 +44,7 @@ def _force(res):
     # sand, the whole dig (penetration and curl, 11 s)
     (1, "sand", 0.0, 2e-5, 2e-6),
     # clay to the end of the penetration (3.5 s of 10 s): the largest loads, plastic all along
-    (3, "clay", 3.5, 1e-4, 2e-3),
+    (3, "clay", 3.5, 1e-4, 3e-5),
 ])
 def test_symbolic_contact_equals_python_contact(shared_cache, number, soil, end_time, peak_tol,
                                                 q_tol):
@@ -57,7 +58,7 @@ def test_symbolic_contact_equals_python_contact(shared_cache, number, soil, end_
     u_ref = ref.extra["soil_displacement_y"]
     u_fast = fast.extra["soil_displacement_y"]
     assert np.abs(u_ref).max() > 1e-6
-    assert np.abs(u_fast - u_ref).max() <= 1e-2 * np.abs(u_ref).max()
+    assert np.abs(u_fast - u_ref).max() <= 3e-3 * np.abs(u_ref).max()
 
 
 def test_unknown_contact_backend_is_rejected(shared_cache):
