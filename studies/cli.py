@@ -58,6 +58,7 @@ def _cmd_scenario(args) -> int:
     from studies import run
     res = run.run_paper_scenario(args.number, soil=args.soil, controller=args.controller,
                                  out_root=args.out, soil_model=args.soil_model,
+                                 contact_backend=args.contact_backend,
                                  progress=run.console_progress(f"scenario {args.number}"),
                                  vtk_frames=args.vtk)
     s = res.summary
@@ -144,6 +145,9 @@ def build_parser() -> argparse.ArgumentParser:
                     default="asmpidf")
     sc.add_argument("--soil-model", choices=("none", "elastic", "fee", "combined"),
                     default="combined", help="bucket-soil reaction model")
+    sc.add_argument("--contact-backend", choices=("symbolic", "python"), default="symbolic",
+                    help="where the contact law runs inside Newton: Exudyn symbolic user "
+                    "functions in C++ (default) or the Python reference implementation")
     sc.add_argument("--out", default="results", help="output folder (default results/)")
     _add_vtk(sc)
     sc.set_defaults(func=_cmd_scenario)

@@ -344,9 +344,10 @@ def versions() -> dict:
 
 def run_paper_scenario(number: int, soil: str | None = None, controller: str = "asmpidf",
                        out_root="results", soil_model: str = "combined", progress=None,
-                       vtk_frames: int = 0):
+                       vtk_frames: int = 0, contact_backend: str = "symbolic"):
     scenario = paper_scenario(number, soil)
-    config = RunConfig(controller=controller, soil_model=soil_model)
+    config = RunConfig(controller=controller, soil_model=soil_model,
+                       contact_backend=contact_backend)
     return run_scenario(scenario, config, Path(out_root) / scenario.name, progress=progress,
                         vtk_frames=vtk_frames)
 
