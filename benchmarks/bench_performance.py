@@ -210,7 +210,7 @@ class Runs:
         self.done = {}
 
     def get(self, number: int, soil_model: str = "combined", step_size: float = 1e-3,
-            timed: bool = True, backend: str = "symbolic") -> dict:
+            timed: bool = True, backend: str = "python") -> dict:
         key = (number, soil_model, step_size, backend)
         have = self.done.get(key)
         if have is not None and (have["timed"] or not timed):
@@ -361,19 +361,19 @@ def part_userfn(runs: Runs, number: int = 1) -> dict:
     add("e_combined", "Simulation, combined soil, ASMPIDF (default run)",
         coupled["solver_wall_s"], coupled["n_steps"], coupled["solver_wall_all_s"],
         dict(success=coupled["success"], message=coupled["message"]))
-    python = runs.get(number, "combined", backend="python")
+    symbolic = runs.get(number, "combined", backend="symbolic")
     us = {x["key"]: x["us_per_step"] for x in ladder}
-    python_us = 1e6 * python["solver_wall_s"] / python["n_steps"]
+    symbolic_us = 1e6 * symbolic["solver_wall_s"] / symbolic["n_steps"]
     contact_compare = dict(
-        python_contact_us_per_step=python_us,
-        symbolic_contact_us_per_step=us["e_combined"],
-        ratio_python_over_symbolic_run=python_us / us["e_combined"],
-        ratio_python_over_symbolic_contact=(python_us - us["d_asmpidf"])
-        / (us["e_combined"] - us["d_asmpidf"]),
-        peak_force_python_N=python["tip_force_peak_N"],
-        peak_force_symbolic_N=coupled["tip_force_peak_N"],
-        peak_force_rel_diff=rel_diff(coupled["tip_force_peak_N"], python["tip_force_peak_N"]),
-        python_success=python["success"])
+        python_contact_us_per_step=us["e_combined"],
+        symbolic_contact_us_per_step=symbolic_us,
+        ratio_python_over_symbolic_run=us["e_combined"] / symbolic_us,
+        ratio_python_over_symbolic_contact=(us["e_combined"] - us["d_asmpidf"])
+        / (symbolic_us - us["d_asmpidf"]),
+        peak_force_python_N=coupled["tip_force_peak_N"],
+        peak_force_symbolic_N=symbolic["tip_force_peak_N"],
+        peak_force_rel_diff=rel_diff(symbolic["tip_force_peak_N"], coupled["tip_force_peak_N"]),
+        symbolic_success=symbolic["success"])
     costs = dict(
         exudyn_links_cpp_us=us["a_bare"],
         prestep_poststep_callback_overhead_us=us["b_callbacks"] - us["a_bare"],
@@ -398,11 +398,13 @@ def part_userfn(runs: Runs, number: int = 1) -> dict:
     print_table(f"contact law in Python user functions vs Exudyn symbolic (C++), scenario "
                 f"{number}",
                 ["contact", "us/step", "contact + soil us/step", "peak force N"],
-                [["python (force + analytic Jacobian UF)", fmt(c["python_contact_us_per_step"],
+                [["python (force + analytic Jacobian UF, default)",
+                  fmt(c["python_contact_us_per_step"],
                                                               ".1f"),
                   fmt(c["python_contact_us_per_step"] - us["d_asmpidf"], ".1f"),
                   fmt(c["peak_force_python_N"], ".6g")],
-                 ["symbolic (default)", fmt(c["symbolic_contact_us_per_step"], ".1f"),
+                 ["symbolic (C++ expression trees)", fmt(c["symbolic_contact_us_per_step"],
+                                                          ".1f"),
                   fmt(c["symbolic_contact_us_per_step"] - us["d_asmpidf"], ".1f"),
                   fmt(c["peak_force_symbolic_N"], ".6g")]])
     print(f"  ratio python/symbolic: whole run {c['ratio_python_over_symbolic_run']:.2f}, "

@@ -54,10 +54,13 @@ import numpy as np
 from fem_soil import contact
 
 REACTION_MODELS = ("combined", "fee", "elastic")
-# where the contact law runs inside Newton: "symbolic" (C++, fem_soil.symbolic_contact;
-# default) or "python" (the force and analytic-Jacobian user functions below: the
-# straightforward reference the symbolic path is tested against)
-CONTACT_BACKENDS = ("symbolic", "python")
+# where the contact law runs inside Newton: "python" (default: the force and analytic-Jacobian
+# user functions below, the straightforward path) or "symbolic" (C++ expression trees,
+# fem_soil.symbolic_contact, tested equal to it).  Measured (benchmarks/bench_performance.py,
+# userfn): equally fast, 537 against 535 us a step - the symbolic law saves the Python calls
+# inside Newton, but Exudyn differentiates its three connectors numerically (~120 us a step
+# with the Jacobian renewed every step) - so the simpler path stays the default.
+CONTACT_BACKENDS = ("python", "symbolic")
 SURFACE_EVERY = 0.05    # s between stored snapshots of the cut surface
 _UP = np.array([0.0, 1.0])
 
@@ -98,7 +101,7 @@ class SoilCoupling:
     def __init__(self, reduced, surface, material, width: float, reaction: str = "combined",
                  rock=None, cutting_force=None, bearing_pressure=None,
                  settings: ContactSettings | None = None, capacity: float = math.inf,
-                 backend: str = "symbolic"):
+                 backend: str = "python"):
         if reaction not in REACTION_MODELS:
             raise ValueError(f"soil_model: {reaction!r} unknown (allowed: "
                              f"{', '.join(REACTION_MODELS)})")

@@ -37,7 +37,7 @@ class RunConfig:
     surface_profile: tuple = ()           # cut-surface heights (m) left by earlier cycles
     imported_soil: tuple = ()             # (kind, (paths...), units, rho): an ANSYS or Abaqus
     #                                       soil body instead of the built-in mesh
-    contact_backend: str = "symbolic"     # symbolic (C++) | python: where the contact law
+    contact_backend: str = "python"       # python | symbolic (C++): where the contact law
     #                                       runs inside Newton (fem_soil.coupling)
 
 
@@ -344,7 +344,7 @@ def versions() -> dict:
 
 def run_paper_scenario(number: int, soil: str | None = None, controller: str = "asmpidf",
                        out_root="results", soil_model: str = "combined", progress=None,
-                       vtk_frames: int = 0, contact_backend: str = "symbolic"):
+                       vtk_frames: int = 0, contact_backend: str = "python"):
     scenario = paper_scenario(number, soil)
     config = RunConfig(controller=controller, soil_model=soil_model,
                        contact_backend=contact_backend)

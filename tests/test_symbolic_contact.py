@@ -48,7 +48,7 @@ def _force(res):
 ])
 def test_symbolic_contact_equals_python_contact(shared_cache, number, soil, end_time, peak_tol,
                                                 q_tol):
-    ref, fast = _pair(number, soil, end_time)
+    ref, fast = _pair(number, soil, end_time)   # python (default), symbolic
     assert len(ref.t) == len(fast.t)
     f_ref, f_fast = _force(ref), _force(fast)
     assert f_ref.max() > 100.0            # the soil was really engaged
