@@ -142,6 +142,11 @@ class SoilCoupling:
         tip = np.asarray(handles.tip_local[:2], float)
         heel = np.asarray(handles.heel_local[:2], float)
         self._local = [tip, 0.5 * (tip + heel), heel]    # edge, mid outer surface, heel
+        self._local_xy = [(float(a[0]), float(a[1])) for a in self._local]
+        self._pivot_x, self._pivot_y = float(self._pivot[0]), float(self._pivot[1])
+        if self.rock is not None:
+            self._rock_center = tuple(float(c) for c in self.rock.center)
+            self._rock_radius = float(self.rock.radius)
         self._node_links = handles.node
         self.modal_node = mbs.AddNode(eii.NodeGenericODE2(
             referenceCoordinates=[0.0] * n, initialCoordinates=[0.0] * n,
@@ -200,8 +205,112 @@ class SoilCoupling:
         return out
 
     # ------------------------------------------------------------------ force laws
-    def _evaluate(self, q, q_t, want_jacobian=False):
-        """Forces on the bucket's contact points, generalized forces, optional Jacobian."""
+    def _kinematics(self, phi):
+        """Per contact point (x, y, (dx/dphi_1..3), (dy/dphi_1..3)) as floats and tuples."""
+        a1, a2, _ = self._lengths
+        b1 = float(phi[0])
+        b2 = b1 + float(phi[1])
+        b3 = b2 + float(phi[2])
+        c1, s1, c2, s2, c3, s3 = (math.cos(b1), math.sin(b1), math.cos(b2), math.sin(b2),
+                                  math.cos(b3), math.sin(b3))
+        ox = self._pivot_x + a1 * c1 + a2 * c2
+        oy = self._pivot_y + a1 * s1 + a2 * s2
+        d1x, d1y, d2x, d2y = -a1 * s1, a1 * c1, -a2 * s2, a2 * c2
+        out = []
+        for lx, ly in self._local_xy:
+            d3x, d3y = -lx * s3 - ly * c3, lx * c3 - ly * s3
+            out.append((ox + lx * c3 - ly * s3, oy + lx * s3 + ly * c3,
+                        (d1x + d2x + d3x, d2x + d3x, d3x), (d1y + d2y + d3y, d2y + d3y, d3y)))
+        return out
+
+    def _evaluate(self, q, q_t, want_jacobian=False, want_info=True):
+        """Forces on the bucket's contact points, generalized forces, optional Jacobian.
+
+        Scalar arithmetic per point (fem_soil.contact's *_scalar laws) and one matrix product
+        each for the soil displacements and the modal forces: this runs several times per
+        Newton iteration.  Same results as :meth:`_evaluate_reference` to round-off.
+        """
+        fz = self._frozen
+        pts = fz["points"]
+        shapes = fz["shapes"]                               # (6, n): Phi of the 3 points
+        u = (shapes @ q[3:]).tolist()
+        ut = (shapes @ q_t[3:]).tolist()
+        w0, w1, w2 = float(q_t[0]), float(q_t[1]), float(q_t[2])
+        s = self.settings
+        elastic = self.reaction == "elastic"
+        forces = [0.0] * 6
+        g0 = g1 = g2 = 0.0
+        blocks = [] if want_jacobian else None
+        info = dict(forces=[], soil_forces=[], r=[], slipping=[], rock_pen=0.0) \
+            if want_info else None
+        for k, (px, py, jx, jy) in enumerate(self._kinematics(q)):
+            ax, ay, K4, f_max, damping, f_dir, surface_y, k_normal = fz["fast"][k]
+            rx, ry = px - u[2 * k], py - u[2 * k + 1]       # point relative to the soil
+            vx = jx[0] * w0 + jx[1] * w1 + jx[2] * w2 - ut[2 * k]
+            vy = jy[0] * w0 + jy[1] * w1 + jy[2] * w2 - ut[2 * k + 1]
+            if elastic:
+                fx, fy, kr, kv = contact.unilateral_scalar(
+                    surface_y - ry, 0.0, 1.0, vx, vy, k_normal, s.elastic_damping,
+                    s.soil_friction, s.friction_v_reg)
+                slipping = False
+            else:
+                fx, fy, kr, kv, slipping = contact.cutting_edge_scalar(
+                    rx - ax, ry - ay, K4[0], K4[1], K4[2], K4[3], f_max, vx, vy, damping)
+                if f_dir is not None and fx * f_dir[0] + fy * f_dir[1] < 0.0:
+                    fx = fy = 0.0                           # the soil cannot pull
+                    kr = kv = contact.ZERO4
+                    slipping = False
+            soil_fx, soil_fy = fx, fy
+            if k == 0 and self.rock is not None:
+                cx, cy = self._rock_center
+                ex, ey = rx - cx, ry - cy
+                dist = math.hypot(ex, ey)
+                pen = self._rock_radius - dist
+                if pen > 0.0:
+                    nx, ny = (ex / dist, ey / dist) if dist > 0.0 else (0.0, 1.0)
+                    if info is not None:
+                        info["rock_pen"] = pen
+                    gx, gy, gr, gv = contact.unilateral_scalar(
+                        pen, nx, ny, vx, vy, pts[0]["k_rock"], pts[0]["c_rock"],
+                        s.rock_friction, s.friction_v_reg)
+                    fx, fy = fx + gx, fy + gy
+                    kr = tuple(a + b for a, b in zip(kr, gr))
+                    kv = tuple(a + b for a, b in zip(kv, gv))
+            forces[2 * k], forces[2 * k + 1] = fx, fy
+            g0 += jx[0] * fx + jy[0] * fy
+            g1 += jx[1] * fx + jy[1] * fy
+            g2 += jx[2] * fx + jy[2] * fy
+            if blocks is not None:
+                blocks.append((jx, jy, kr, kv))
+            if info is not None:
+                info["forces"].append(np.array([fx, fy]))
+                info["soil_forces"].append(np.array([soil_fx, soil_fy]))
+                info["r"].append(np.array([rx, ry]))
+                info["slipping"].append(slipping)
+        gen = np.empty(self._size)
+        gen[0], gen[1], gen[2] = g0, g1, g2
+        gen[3:] = -(np.asarray(forces) @ shapes)
+        jac_r = jac_v = None
+        if blocks is not None:
+            jac_r, jac_v = self._assemble_jacobian(blocks, shapes)
+        return gen, info, jac_r, jac_v
+
+    def _assemble_jacobian(self, blocks, shapes):
+        """G^T dF/dr G and G^T dF/dv G with G = [J_k, -Phi_k] stacked over the points."""
+        G = np.zeros((6, self._size))
+        A_r = np.zeros((6, 6))
+        A_v = np.zeros((6, 6))
+        for k, (jx, jy, kr, kv) in enumerate(blocks):
+            G[2 * k, :3] = jx
+            G[2 * k + 1, :3] = jy
+            A_r[2 * k:2 * k + 2, 2 * k:2 * k + 2] = ((kr[0], kr[1]), (kr[2], kr[3]))
+            A_v[2 * k:2 * k + 2, 2 * k:2 * k + 2] = ((kv[0], kv[1]), (kv[2], kv[3]))
+        G[:, 3:] = -shapes
+        return G.T @ A_r @ G, G.T @ A_v @ G
+
+    def _evaluate_reference(self, q, q_t, want_jacobian=False):
+        """:meth:`_evaluate` written plainly with the numpy laws of fem_soil.contact: the
+        straightforward reference the scalar version is tested against (test_fem_soil)."""
         fz = self._frozen
         phi, eta = q[:3], q[3:]
         dphi, deta = q_t[:3], q_t[3:]
@@ -257,12 +366,13 @@ class SoilCoupling:
     def _force_uf(self, mbs, t, item, q, q_t):
         if self._frozen is None:
             return np.zeros(self._size)
-        return self._evaluate(np.asarray(q), np.asarray(q_t))[0]
+        return self._evaluate(np.asarray(q), np.asarray(q_t), want_info=False)[0]
 
     def _jacobian_uf(self, mbs, t, item, q, q_t, f_ode2, f_ode2_t):
         if self._frozen is None:
             return np.zeros((self._size, self._size))
-        _, _, jac_r, jac_v = self._evaluate(np.asarray(q), np.asarray(q_t), want_jacobian=True)
+        _, _, jac_r, jac_v = self._evaluate(np.asarray(q), np.asarray(q_t), want_jacobian=True,
+                                            want_info=False)
         return -(f_ode2 * jac_r + f_ode2_t * jac_v)
 
     # ------------------------------------------------------------------ per-step update
@@ -350,13 +460,22 @@ class SoilCoupling:
             # so the stick phase does not ring against the sampled controller
             damping = s.contact_damping_ratio * 2.0 * math.sqrt(float(K[1, 1]) * s.bucket_mass)
             points.append(dict(phi=shape, K=K, C=C, r=r, depth=depth, f_max=f_max, delta=delta,
+                               anchor=(float(r[0] - delta[0]), float(r[1] - delta[1])),
+                               K4=(float(K[0, 0]), float(K[0, 1]), float(K[1, 0]),
+                                   float(K[1, 1])),
                                damping=damping,
-                               f_dir=f_el / norm if norm > 0 else None, surface_y=surface_y,
+                               f_dir=(float(f_el[0] / norm), float(f_el[1] / norm))
+                               if norm > 0 else None, surface_y=surface_y,
                                k_normal=float(K[1, 1]),
                                k_rock=self.rock.stiffness if self.rock is not None else 0.0,
                                c_rock=self.rock.damping if self.rock is not None else 0.0,
                                u=shape @ eta))
-        self._frozen = dict(points=points)
+        # the scalars the force evaluation reads, per point, in one tuple (no dict lookups
+        # inside Newton)
+        fast = [(p["anchor"][0], p["anchor"][1], p["K4"], p["f_max"], p["damping"], p["f_dir"],
+                 p["surface_y"], p["k_normal"]) for p in points]
+        self._frozen = dict(points=points, shapes=np.vstack([p["phi"] for p in points]),
+                            fast=fast)
         if self._compiled is not None:
             for point, pt in zip(self._compiled, points):
                 point.set_frozen(pt)

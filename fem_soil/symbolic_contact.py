@@ -29,7 +29,7 @@ markers and the expression sees only the relative motion.  Per bucket contact po
 
 The connectors' Jacobian is Exudyn's numerical one (in C++).  The law is the same arithmetic
 as the Python path, so both give the same motion up to the Newton tolerance
-(tests/test_symbolic_contact.py).
+(tests/test_optimised_paths.py).
 
 This is one of the few modules that speak Exudyn's API (with models/excavator.py,
 models/simulation.py and fem_soil/coupling.py).

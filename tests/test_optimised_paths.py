@@ -1,0 +1,142 @@
+"""Optimised paths against the straightforward ones (issue 7).
+
+1. The scalar contact laws (fem_soil.contact.*_scalar) and the coupling's scalar force /
+   Jacobian evaluation against the numpy laws and SoilCoupling._evaluate_reference.
+2. The contact law in C++ (Exudyn symbolic user functions) against the default Python path.
+
+On 2.: 
+Both evaluate the same contact law (fem_soil.contact) on the same frozen per-step data; they
+differ in where it runs and in the structure that carries the soil displacement (a Python
+function over joints + modes, or a massless point tied to the modes by a linear constraint,
+fem_soil.symbolic_contact) and in the Jacobian (analytic or Exudyn's numerical one).  Each
+solves its Newton iteration to the relative tolerance 1e-6 (SolverSettings), so the two runs
+differ by what that tolerance leaves, carried along the dig by the elastic-plastic soil's
+memory.  Measured on the coarse mesh used here: scenario 1 peak force 2.1e-6 relative,
+joints 1.9e-7 rad, soil deflection 9e-5 of its peak; scenario 3 (clay) to 3.5 s 2.4e-5,
+2.6e-6 rad and 3.2e-4.  (Default mesh, whole runs: scenario 1 2.4e-6 and 1.8e-7 rad;
+scenario 3 1.2e-5 and 1.9e-4 rad; scenario 5, rock, 1.6e-3 and 6.8e-4 rad.)  The tolerances
+below are 4-10x the measured differences: a wrong sign, a missing contact point or a missed
+yield changes the peak by percent and the joints by 1e-2 rad.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fem_soil import contact
+from fem_soil.coupling import SoilCoupling
+from models.scenario import paper_scenario
+from models.simulation import SolverSettings
+from studies.run import RunConfig, run_scenario
+
+COARSE_MESH = (("h_fine", 0.1), ("h_coarse", 0.3))
+
+
+def test_scalar_laws_equal_numpy_laws():
+    # Random stiff states across stick, slip, separation and no soil (f_max = 0), and penalty
+    # contacts in and out of compression; the two forms do the same arithmetic in another
+    # order, so they agree to round-off: 1e-12 of the force / stiffness scale.
+    rng = np.random.default_rng(7)
+    slips = 0
+    for i in range(3000):
+        A = rng.normal(size=(2, 2)) * 1e3
+        K = A @ A.T + 1e5 * np.eye(2)
+        d, dr, v = rng.normal(size=2) * 1e-3, rng.normal(size=2) * 1e-3, rng.normal(size=2)
+        f_max = abs(rng.normal()) * 2e3 if i % 5 else 0.0
+        c = abs(rng.normal()) * 1e3
+        F, kr, kv, slip = contact.cutting_edge(d, dr, K, f_max, v, c)
+        fx, fy, kr2, kv2, slip2 = contact.cutting_edge_scalar(
+            d[0] + dr[0], d[1] + dr[1], K[0, 0], K[0, 1], K[1, 0], K[1, 1], f_max, v[0], v[1], c)
+        assert slip == slip2
+        slips += slip
+        assert np.abs(F - (fx, fy)).max() <= 1e-12 * max(1.0, np.abs(F).max())
+        assert np.abs(kr - np.reshape(kr2, (2, 2))).max() <= 1e-12 * np.abs(K).max()
+        assert np.abs(kv - np.reshape(kv2, (2, 2))).max() <= 1e-12 * max(1.0, c)
+        pen, n = rng.normal() * 1e-3, rng.normal(size=2)
+        n /= np.linalg.norm(n)
+        F, kr, kv = contact.unilateral(pen, n, v, 1e8, 2e3, 0.5, 2e-3)
+        fx, fy, kr2, kv2 = contact.unilateral_scalar(pen, n[0], n[1], v[0], v[1], 1e8, 2e3, 0.5,
+                                                     2e-3)
+        assert np.abs(F - (fx, fy)).max() <= 1e-12 * max(1.0, np.abs(F).max())
+        assert np.abs(kr - np.reshape(kr2, (2, 2))).max() <= 1e-12 * 1e8
+        assert np.abs(kv - np.reshape(kv2, (2, 2))).max() <= 1e-12 * max(1.0, np.abs(kv).max())
+    assert 100 < slips < 2400          # both branches were exercised
+
+
+@pytest.mark.parametrize("number, soil_model", [(5, "combined"), (3, "elastic"), (3, "fee")])
+def test_scalar_evaluation_equals_reference(shared_cache, monkeypatch, number, soil_model):
+    # During a real dig (rock in scenario 5; the elastic and rigid-plastic models in 3), at
+    # every 20th accepted step and at perturbed states around it: generalized force, both
+    # Jacobians and the contact forces of the scalar evaluation against the numpy reference,
+    # 1e-10 of their scale (measured 2.4e-12).
+    rng = np.random.default_rng(3)
+    checked = {"n": 0, "rock": 0}
+    original = SoilCoupling.pre_step
+
+    def pre_step(self, t, q, dq):
+        original(self, t, q, dq)
+        if self._frozen is None or rng.random() > 0.05:
+            return
+        q0, qt0 = self._state()
+        scale = np.r_[[1e-3] * 3, [1e-4] * (q0.size - 3)]
+        for _ in range(2):
+            x, xt = q0 + rng.normal(size=q0.size) * scale, qt0 + rng.normal(size=q0.size) * 0.05
+            fast = self._evaluate(x, xt, want_jacobian=True)
+            ref = self._evaluate_reference(x, xt, want_jacobian=True)
+            for a, b in ((fast[0], ref[0]), (fast[2], ref[2]), (fast[3], ref[3])):
+                assert np.abs(a - b).max() <= 1e-10 * max(1.0, np.abs(b).max())
+            fa, fb = np.array(fast[1]["forces"]), np.array(ref[1]["forces"])
+            assert np.abs(fa - fb).max() <= 1e-10 * max(1.0, np.abs(fb).max())
+            assert fast[1]["slipping"] == ref[1]["slipping"]
+            assert fast[1]["rock_pen"] == pytest.approx(ref[1]["rock_pen"], rel=1e-12, abs=0)
+            checked["rock"] += ref[1]["rock_pen"] > 0
+        checked["n"] += 1
+
+    monkeypatch.setattr(SoilCoupling, "pre_step", pre_step)
+    cfg = RunConfig(mesh_overrides=COARSE_MESH, soil_model=soil_model,
+                    solver=SolverSettings(end_time=6.0))
+    run_scenario(paper_scenario(number), cfg)
+    assert checked["n"] > 100
+    if number == 5:
+        assert checked["rock"] > 0       # the rock contact branch was compared too
+
+
+def _pair(number, soil, end_time):
+    out = {}
+    for backend in ("python", "symbolic"):
+        cfg = RunConfig(mesh_overrides=COARSE_MESH, contact_backend=backend,
+                        solver=SolverSettings(end_time=end_time))
+        out[backend] = run_scenario(paper_scenario(number, soil), cfg)
+        assert out[backend].success, (backend, out[backend].message)
+    return out["python"], out["symbolic"]
+
+
+def _force(res):
+    return np.hypot(res.tip_force[:, 0], res.tip_force[:, 1])
+
+
+@pytest.mark.parametrize("number, soil, end_time, peak_tol, q_tol", [
+    # sand, the whole dig (penetration and curl, 11 s)
+    (1, "sand", 0.0, 2e-5, 2e-6),
+    # clay to the end of the penetration (3.5 s of 10 s): the largest loads, plastic all along
+    (3, "clay", 3.5, 1e-4, 3e-5),
+])
+def test_symbolic_contact_equals_python_contact(shared_cache, number, soil, end_time, peak_tol,
+                                                q_tol):
+    ref, fast = _pair(number, soil, end_time)   # python (default), symbolic
+    assert len(ref.t) == len(fast.t)
+    f_ref, f_fast = _force(ref), _force(fast)
+    assert f_ref.max() > 100.0            # the soil was really engaged
+    assert abs(f_fast.max() - f_ref.max()) <= peak_tol * f_ref.max()
+    assert np.abs(fast.q - ref.q).max() <= q_tol
+    # the soil's own deflection agrees too (sign and size of the modal response)
+    u_ref = ref.extra["soil_displacement_y"]
+    u_fast = fast.extra["soil_displacement_y"]
+    assert np.abs(u_ref).max() > 1e-6
+    assert np.abs(u_fast - u_ref).max() <= 3e-3 * np.abs(u_ref).max()
+
+
+def test_unknown_contact_backend_is_rejected(shared_cache):
+    cfg = RunConfig(mesh_overrides=COARSE_MESH, contact_backend="fortran")
+    with pytest.raises(ValueError, match="contact_backend"):
+        run_scenario(paper_scenario(1), cfg)
