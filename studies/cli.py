@@ -147,8 +147,8 @@ def build_parser() -> argparse.ArgumentParser:
                     default="combined", help="bucket-soil reaction model")
     sc.add_argument("--contact-backend", choices=("python", "symbolic"), default="python",
                     help="where the contact law runs inside Newton: Python user functions "
-                    "(default) or Exudyn symbolic user functions in C++ (same results, same "
-                    "speed today; see README, Performance)")
+                    "(default) or Exudyn symbolic user functions in C++ (same results, slower "
+                    "today; see README, Performance)")
     sc.add_argument("--out", default="results", help="output folder (default results/)")
     _add_vtk(sc)
     sc.set_defaults(func=_cmd_scenario)
