@@ -125,6 +125,7 @@ class SoilCoupling:
         self.displaced_volume = 0.0
         self._failure = None
         self._frozen = None
+        self._memo = None
         self._last = None
         self._delta = [np.zeros(2)] * 3
         self._v_filtered = np.zeros(2)
@@ -240,7 +241,7 @@ class SoilCoupling:
         elastic = self.reaction == "elastic"
         forces = [0.0] * 6
         g0 = g1 = g2 = 0.0
-        blocks = [] if want_jacobian else None
+        blocks = []
         info = dict(forces=[], soil_forces=[], r=[], slipping=[], rock_pen=0.0) \
             if want_info else None
         for k, (px, py, jx, jy) in enumerate(self._kinematics(q)):
@@ -280,8 +281,7 @@ class SoilCoupling:
             g0 += jx[0] * fx + jy[0] * fy
             g1 += jx[1] * fx + jy[1] * fy
             g2 += jx[2] * fx + jy[2] * fy
-            if blocks is not None:
-                blocks.append((jx, jy, kr, kv))
+            blocks.append((jx, jy, kr, kv))
             if info is not None:
                 info["forces"].append(np.array([fx, fy]))
                 info["soil_forces"].append(np.array([soil_fx, soil_fy]))
@@ -290,8 +290,9 @@ class SoilCoupling:
         gen = np.empty(self._size)
         gen[0], gen[1], gen[2] = g0, g1, g2
         gen[3:] = -(np.asarray(forces) @ shapes)
+        self._blocks = blocks
         jac_r = jac_v = None
-        if blocks is not None:
+        if want_jacobian:
             jac_r, jac_v = self._assemble_jacobian(blocks, shapes)
         return gen, info, jac_r, jac_v
 
@@ -363,16 +364,32 @@ class SoilCoupling:
                 k_v = k_v + kv_r
         return force, k_r, k_v, slipping, soil_force
 
+    def _evaluate_at(self, q, q_t, want_jacobian):
+        """:meth:`_evaluate` remembered for the last state: Exudyn asks for the residual and
+        the Jacobian at the same state at a step's start, and the step's acceptance
+        (pre_step) reads the contact at the state of the last residual; each is then
+        evaluated once.  The frozen data cannot change in between (they change only in
+        pre_step, which clears the memory)."""
+        last = self._memo
+        if last is not None and np.array_equal(q, last[0]) and np.array_equal(q_t, last[1]):
+            gen, info, jac_r, jac_v = last[2]
+            if want_jacobian and jac_r is None:
+                jac_r, jac_v = self._assemble_jacobian(last[3], self._frozen["shapes"])
+                self._memo = (last[0], last[1], (gen, info, jac_r, jac_v), last[3])
+            return gen, info, jac_r, jac_v
+        out = self._evaluate(q, q_t, want_jacobian=want_jacobian)
+        self._memo = (q.copy(), q_t.copy(), out, self._blocks)
+        return out
+
     def _force_uf(self, mbs, t, item, q, q_t):
         if self._frozen is None:
             return np.zeros(self._size)
-        return self._evaluate(np.asarray(q), np.asarray(q_t), want_info=False)[0]
+        return self._evaluate_at(np.asarray(q), np.asarray(q_t), False)[0]
 
     def _jacobian_uf(self, mbs, t, item, q, q_t, f_ode2, f_ode2_t):
         if self._frozen is None:
             return np.zeros((self._size, self._size))
-        _, _, jac_r, jac_v = self._evaluate(np.asarray(q), np.asarray(q_t), want_jacobian=True,
-                                            want_info=False)
+        _, _, jac_r, jac_v = self._evaluate_at(np.asarray(q), np.asarray(q_t), True)
         return -(f_ode2 * jac_r + f_ode2_t * jac_v)
 
     # ------------------------------------------------------------------ per-step update
@@ -389,8 +406,9 @@ class SoilCoupling:
         """Accept the last step (elastic states, failed soil) and freeze data for the next."""
         q, q_t = self._state()
         if self._frozen is not None:
-            self._accept(self._evaluate(q, q_t)[1])
+            self._accept(self._evaluate_at(q, q_t, False)[1])
             self._accepted_f_max = sum(p["f_max"] for p in self._frozen["points"])
+        self._memo = None                     # the frozen data change below
         dt = 0.0 if self._t_last is None else t - self._t_last
         self._t_last = t
         self.modal_history.append((t, q[3:].copy()))
@@ -425,25 +443,32 @@ class SoilCoupling:
     def _freeze(self, q, q_t, dt=0.0):
         phi, eta = q[:3], q[3:]
         s = self.settings
-        points = []
-        kin = self._points(phi)
-        data = [self.reduced.shape_and_residual(pos[0], pos[1]) for pos, _ in kin]
-        rs = [pos - shape @ eta for (pos, _), (shape, _) in zip(kin, data)]
+        kin = self._kinematics(phi)
+        data = [self.reduced.shape_and_residual(px, py) for px, py, _, _ in kin]
+        shapes = np.vstack([shape for shape, _ in data])            # (6, n)
+        u = (shapes @ eta).tolist()
+        ut = (shapes @ q_t[3:]).tolist()
+        w0, w1, w2 = float(q_t[0]), float(q_t[1]), float(q_t[2])
+        rs = [(px - u[2 * k], py - u[2 * k + 1]) for k, (px, py, _, _) in enumerate(kin)]
         # the intact surface either side of every point, read at once (depth_of_cut)
         la = s.cut_lookahead
-        heights = self.surface.height(np.array([[r[0] - la, r[0], r[0] + la] for r in rs]))
-        for k, (pos, jac) in enumerate(kin):
+        heights = self.surface.height(np.array([[rx - la, rx, rx + la] for rx, _ in rs]))
+        soft = 1.0 / s.penalty
+        points = []
+        for k, (px, py, jx, jy) in enumerate(kin):
             shape, residual = data[k]
             # only the residual flexibility goes in series: the modal part of the soil's
             # compliance is already there through eta, which -Phi^T F deforms
-            C = np.eye(2) / s.penalty if self.reaction == "fee" else \
-                np.eye(2) / s.penalty + residual
+            C = np.eye(2) * soft if self.reaction == "fee" else np.eye(2) * soft + residual
             K = _inverse2(C)
-            r = rs[k]
-            v = jac @ q_t[:3] - shape @ q_t[3:]
-            depth = max(0.0, float(heights[k].max()) - float(r[1]))   # = depth_of_cut(r)
+            k00, k01, k10, k11 = float(K[0, 0]), float(K[0, 1]), float(K[1, 0]), float(K[1, 1])
+            rx, ry = rs[k]
+            r = np.array([rx, ry])
+            depth = max(0.0, float(heights[k].max()) - ry)            # = depth_of_cut(r)
             f_max = 0.0
             if k == 0:
+                v = np.array([jx[0] * w0 + jx[1] * w1 + jx[2] * w2 - ut[0],
+                              jy[0] * w0 + jy[1] * w1 + jy[2] * w2 - ut[1]])
                 a = min(1.0, dt / s.direction_time)
                 self._v_filtered = self._v_filtered + a * (v - self._v_filtered)
             if self.reaction != "elastic" and depth > 0.0:
@@ -452,30 +477,27 @@ class SoilCoupling:
                 elif k >= 1 and self.bearing_pressure is not None:
                     f_max = float(self.bearing_pressure(depth)) * self.width * s.heel_breadth
             delta = self._delta[k] if self._frozen is not None else np.zeros(2)
-            f_el = -K @ delta
-            norm = math.hypot(f_el[0], f_el[1])
+            dx, dy = float(delta[0]), float(delta[1])
+            fx, fy = -(k00 * dx + k01 * dy), -(k10 * dx + k11 * dy)     # -K delta
+            norm = math.hypot(fx, fy)
             surface_y = float(self.surface.initial_height) if self.reaction == "elastic" \
                 else float(heights[k][1])                            # height(r[0])
             # contact damping: half of critical for the bucket's mass on the contact spring,
             # so the stick phase does not ring against the sampled controller
-            damping = s.contact_damping_ratio * 2.0 * math.sqrt(float(K[1, 1]) * s.bucket_mass)
+            damping = s.contact_damping_ratio * 2.0 * math.sqrt(k11 * s.bucket_mass)
             points.append(dict(phi=shape, K=K, C=C, r=r, depth=depth, f_max=f_max, delta=delta,
-                               anchor=(float(r[0] - delta[0]), float(r[1] - delta[1])),
-                               K4=(float(K[0, 0]), float(K[0, 1]), float(K[1, 0]),
-                                   float(K[1, 1])),
+                               anchor=(rx - dx, ry - dy), K4=(k00, k01, k10, k11),
                                damping=damping,
-                               f_dir=(float(f_el[0] / norm), float(f_el[1] / norm))
-                               if norm > 0 else None, surface_y=surface_y,
-                               k_normal=float(K[1, 1]),
+                               f_dir=(fx / norm, fy / norm) if norm > 0 else None,
+                               surface_y=surface_y, k_normal=k11,
                                k_rock=self.rock.stiffness if self.rock is not None else 0.0,
                                c_rock=self.rock.damping if self.rock is not None else 0.0,
-                               u=shape @ eta))
+                               u=np.array([u[2 * k], u[2 * k + 1]])))
         # the scalars the force evaluation reads, per point, in one tuple (no dict lookups
         # inside Newton)
         fast = [(p["anchor"][0], p["anchor"][1], p["K4"], p["f_max"], p["damping"], p["f_dir"],
                  p["surface_y"], p["k_normal"]) for p in points]
-        self._frozen = dict(points=points, shapes=np.vstack([p["phi"] for p in points]),
-                            fast=fast)
+        self._frozen = dict(points=points, shapes=shapes, fast=fast)
         if self._compiled is not None:
             for point, pt in zip(self._compiled, points):
                 point.set_frozen(pt)

@@ -22,7 +22,7 @@ from typing import Any, Callable, Protocol
 import exudyn as exu
 import numpy as np
 
-from controller.kinematics import forward, relative_rotations, tip_jacobian
+from controller.kinematics import relative_rotations
 from models import io
 from models.excavator import JOINT_NAMES, ExcavatorModel
 from models.parameters import ParameterSet, param
@@ -109,10 +109,30 @@ class Result:
         return out
 
 
+def tip_motion(q: np.ndarray, dq: np.ndarray, params) -> tuple[np.ndarray, np.ndarray]:
+    """Bucket tip positions (n, 2) m and velocities (n, 2) m/s for joint angles q (n, 3) rad and
+    rates dq (n, 3) rad/s (Table 6 convention): controller.kinematics.forward and
+    tip_jacobian @ dq, vectorised over the samples."""
+    a1, a2, a3 = params.lengths
+    t1 = q[:, 0]
+    t2 = q[:, 0] + q[:, 1] - math.pi
+    t3 = q[:, 0] + q[:, 1] + q[:, 2] - 2 * math.pi
+    c1, s1, c2, s2, c3, s3 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2), np.cos(t3), np.sin(t3)
+    tip = np.column_stack([params.pivot[0] + a1 * c1 + a2 * c2 + a3 * c3,
+                           params.pivot[1] + a1 * s1 + a2 * s2 + a3 * s3])
+    w1 = dq[:, 0]
+    w2 = dq[:, 0] + dq[:, 1]
+    w3 = dq[:, 0] + dq[:, 1] + dq[:, 2]
+    velocity = np.column_stack([-(a1 * s1 * w1 + a2 * s2 * w2 + a3 * s3 * w3),
+                                a1 * c1 * w1 + a2 * c2 * w2 + a3 * c3 * w3])
+    return tip, velocity
+
+
 class _Log:
     """Preallocated arrays filled once per accepted step (no allocation in the hot path)."""
 
-    def __init__(self, n: int, extra_names=()):
+    def __init__(self, n: int, extra_names=(), params=None):
+        self.params = params
         self.n = 0
         self.t = np.zeros(n)
         self.q, self.q_ref, self.dq, self.dq_ref, self.torque = (np.zeros((n, 3)) for _ in range(5))
@@ -128,9 +148,6 @@ class _Log:
         self.q[i], self.dq[i] = q, dq
         self.q_ref[i], self.dq_ref[i] = ref[0], ref[1]
         self.torque[i] = tau
-        tip, _ = forward(q)
-        self.tip[i] = tip
-        self.tip_velocity[i] = tip_jacobian(q) @ dq
         self.tip_force[i] = force
         self.segment[i] = segment
         if extra:
@@ -140,6 +157,9 @@ class _Log:
 
     def arrays(self):
         n = self.n
+        # the tip's motion follows from q and dq: computed for all samples at once here
+        # rather than per step in record (issue 7 profile: ~30 us a step)
+        self.tip[:n], self.tip_velocity[:n] = tip_motion(self.q[:n], self.dq[:n], self.params)
         return dict(t=self.t[:n].copy(), q=self.q[:n].copy(), q_ref=self.q_ref[:n].copy(),
                     dq=self.dq[:n].copy(), dq_ref=self.dq_ref[:n].copy(),
                     torque=self.torque[:n].copy(), tip=self.tip[:n].copy(),
@@ -208,7 +228,7 @@ class Simulation:
         if self.soil is not None:
             self.soil.build(mbs, handles, self.model)
         extra_names = tuple(self.soil.extra_series()) if self.soil is not None else ()
-        log = _Log(n_steps + 2, extra_names)
+        log = _Log(n_steps + 2, extra_names, self.model.params)
         self.controller.reset(0.0, q0, np.asarray(dq0, dtype=float))
         state = dict(t_last=-1.0, t_accepted=0.0, failure=None, tau=np.zeros(3),
                      ref=self.reference)

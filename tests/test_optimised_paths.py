@@ -101,6 +101,23 @@ def test_scalar_evaluation_equals_reference(shared_cache, monkeypatch, number, s
         assert checked["rock"] > 0       # the rock contact branch was compared too
 
 
+def test_vectorised_tip_motion_equals_kinematics():
+    # The Simulation's log computes tip position and velocity for all samples after the run
+    # (models.simulation.tip_motion); per sample they must be forward(q) and
+    # tip_jacobian(q) @ dq (controller.kinematics), to round-off (1e-12 m, m/s).
+    from controller.kinematics import forward, tip_jacobian
+    from models.parameters import ExcavatorParameters
+    from models.simulation import tip_motion
+    rng = np.random.default_rng(11)
+    params = ExcavatorParameters()
+    q = rng.uniform([-0.5, 0.5, 0.5], [1.2, 2.8, 2.8], size=(500, 3))
+    dq = rng.normal(size=(500, 3))
+    tip, velocity = tip_motion(q, dq, params)
+    for k in range(len(q)):
+        assert np.abs(tip[k] - forward(q[k], params)[0]).max() <= 1e-12
+        assert np.abs(velocity[k] - tip_jacobian(q[k], params) @ dq[k]).max() <= 1e-12
+
+
 def _pair(number, soil, end_time):
     out = {}
     for backend in ("python", "symbolic"):
