@@ -282,10 +282,10 @@ class SoilCoupling:
             g1 += jx[1] * fx + jy[1] * fy
             g2 += jx[2] * fx + jy[2] * fy
             blocks.append((jx, jy, kr, kv))
-            if info is not None:
-                info["forces"].append(np.array([fx, fy]))
-                info["soil_forces"].append(np.array([soil_fx, soil_fy]))
-                info["r"].append(np.array([rx, ry]))
+            if info is not None:             # (x, y) tuples: numpy reads them as (2,)
+                info["forces"].append((fx, fy))
+                info["soil_forces"].append((soil_fx, soil_fy))
+                info["r"].append((rx, ry))
                 info["slipping"].append(slipping)
         gen = np.empty(self._size)
         gen[0], gen[1], gen[2] = g0, g1, g2
