@@ -444,8 +444,8 @@ class SoilCoupling:
         phi, eta = q[:3], q[3:]
         s = self.settings
         kin = self._kinematics(phi)
-        data = [self.reduced.shape_and_residual(px, py) for px, py, _, _ in kin]
-        shapes = np.vstack([shape for shape, _ in data])            # (6, n)
+        shapes, residuals = self.reduced.shapes_and_residuals([p[0] for p in kin],
+                                                              [p[1] for p in kin])  # (6, n)
         u = (shapes @ eta).tolist()
         ut = (shapes @ q_t[3:]).tolist()
         w0, w1, w2 = float(q_t[0]), float(q_t[1]), float(q_t[2])
@@ -456,7 +456,7 @@ class SoilCoupling:
         soft = 1.0 / s.penalty
         points = []
         for k, (px, py, jx, jy) in enumerate(kin):
-            shape, residual = data[k]
+            shape, residual = shapes[2 * k:2 * k + 2], residuals[k]
             # only the residual flexibility goes in series: the modal part of the soil's
             # compliance is already there through eta, which -Phi^T F deforms
             C = np.eye(2) * soft if self.reaction == "fee" else np.eye(2) * soft + residual

@@ -345,6 +345,16 @@ def _axis_hat(axis: list, x: float) -> tuple[int, int, float]:
     return i0, i0 + 1, min(max(s, 0.0), 1.0)
 
 
+def _axis_hat_many(axis: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_axis_hat` vectorised over x: cell indices i0 and local coordinates s."""
+    n = len(axis)
+    if n == 1:
+        return np.zeros(len(x), dtype=int), np.zeros(len(x))
+    i0 = np.clip(np.searchsorted(axis, x, side="right") - 1, 0, n - 2)
+    s = (x - axis[i0]) / (axis[i0 + 1] - axis[i0])
+    return i0, np.clip(s, 0.0, 1.0)
+
+
 # Arrays that make up a ReducedSoil (the cache stores exactly these).
 ARRAY_FIELDS = ("omega", "damping_ratio", "xs_patch", "ys_patch", "Phi_patch", "C_full", "R",
                 "modes", "nodes", "bottom_nodes", "ground_y", "bucket_width")
@@ -391,6 +401,7 @@ class ReducedSoil:
         # (j0, i0) .. (j0+1, i0+1); its corners in the order of hat_weights).  Precomputed so
         # that interpolate() is a few small matmuls (~7 us), cheap enough for a PreStep.
         self._xs, self._ys = [float(v) for v in self.xs_patch], [float(v) for v in self.ys_patch]
+        self._xs_array, self._ys_array = np.array(self._xs), np.array(self._ys)
         cx, cy = max(nx - 1, 1), max(ny - 1, 1)
         i0 = np.arange(cx)
         j0 = np.arange(cy)
@@ -473,6 +484,21 @@ class ReducedSoil:
         phi = (w @ self._phi_cells[cell]).reshape(2, -1)
         R_eff = (w @ self._R_cells[cell]).reshape(2, 4, 2).transpose(0, 2, 1) @ w
         return phi, R_eff
+
+    def shapes_and_residuals(self, xs, ys) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`shape_and_residual` for m points at once: phi stacked (2m, n) (rows x, y of
+        point 0, then point 1, ...) and R_eff (m, 2, 2).  One call for the coupling's three
+        contact points per step (the per-point calls cost ~15 us each)."""
+        xs, ys = np.asarray(xs, dtype=float), np.asarray(ys, dtype=float)
+        if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(ys))):
+            raise ValueError(f"interpolate: x = {xs!r}, y = {ys!r} m must be finite")
+        i0, s = _axis_hat_many(self._xs_array, xs)
+        j0, t = _axis_hat_many(self._ys_array, ys)
+        w = np.stack([(1 - s) * (1 - t), s * (1 - t), (1 - s) * t, s * t], axis=-1)  # (m, 4)
+        cells = j0 * self._ncx + i0
+        phi = np.einsum("pk,pkm->pm", w, self._phi_cells[cells]).reshape(2 * len(xs), -1)
+        blocks = np.einsum("pk,pkm->pm", w, self._R_cells[cells]).reshape(-1, 2, 4, 2)
+        return phi, np.einsum("piaj,pa->pij", blocks, w)
 
     def modal_force(self, x: float, y: float, F2) -> np.ndarray:
         """Generalised modal force phi^T F2 (n,), N kg^-1/2, of an in-plane force F2 = (Fx, Fy)

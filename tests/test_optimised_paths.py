@@ -101,6 +101,25 @@ def test_scalar_evaluation_equals_reference(shared_cache, monkeypatch, number, s
         assert checked["rock"] > 0       # the rock contact branch was compared too
 
 
+def test_vectorised_patch_interpolation_equals_per_point(shared_cache):
+    # ReducedSoil.shapes_and_residuals (the coupling's per-step call for its three points)
+    # against shape_and_residual point by point, inside the patch grid, on its lines and
+    # clamped outside it; the same sums in another order: 1e-12 of their scale.
+    from fem_soil import cache
+    from fem_soil.mesh import SoilBlockSpec
+    from models.parameters import soil as soil_by_name
+    spec = SoilBlockSpec(h_fine=0.1, h_coarse=0.3)
+    reduced = cache.reduced_soil(spec, soil_by_name("sand"), n_modes=10)
+    rng = np.random.default_rng(5)
+    xs = np.r_[rng.uniform(spec.x_min - 0.2, spec.x_max + 0.2, 40), reduced.xs_patch[:3]]
+    ys = np.r_[rng.uniform(-1.2, 0.1, 40), reduced.ys_patch[:3]]
+    phi, residual = reduced.shapes_and_residuals(xs, ys)
+    for k, (x, y) in enumerate(zip(xs, ys)):
+        phi_k, residual_k = reduced.shape_and_residual(x, y)
+        assert np.abs(phi[2 * k:2 * k + 2] - phi_k).max() <= 1e-12 * np.abs(phi_k).max()
+        assert np.abs(residual[k] - residual_k).max() <= 1e-12 * np.abs(residual_k).max()
+
+
 def test_vectorised_tip_motion_equals_kinematics():
     # The Simulation's log computes tip position and velocity for all samples after the run
     # (models.simulation.tip_motion); per sample they must be forward(q) and
