@@ -319,6 +319,29 @@ class JointTrajectory:
             out._check_new(seg, params)
         return out
 
+    def followed_by(self, other: "JointTrajectory", names: Sequence[str],
+                    tol: float = 1e-9) -> "JointTrajectory":
+        """This trajectory, then the segments of ``other`` whose names are in ``names`` (in
+        ``other``'s order), with ``other``'s key points: e.g. a re-planned penetration followed
+        by the planned drag and curl.  The first of them must start at this trajectory's end
+        time (s) and in its end state (q, dq, ddq within ``tol``); ValueError otherwise."""
+        rest = tuple(s for s in other._segs if s.name in names)
+        if not rest:
+            raise ValueError(f"names: none of {list(names)} among the segments "
+                             f"{[s.name for s in other._segs]}")
+        first = rest[0]
+        if abs(first.t0 - self.t_end) > tol:
+            raise ValueError(f"{first.name} starts at t = {first.t0:.6f} s, not at the end "
+                             f"t = {self.t_end:.6f} s of the trajectory it follows")
+        end = self._segs[-1].eval(np.array([self.t_end]))
+        start = first.eval(np.array([first.t0]))
+        for label, a, b in zip(("q", "dq", "ddq"), end, start):
+            gap = float(np.abs(a[0] - b[0]).max())
+            if gap > tol:
+                raise ValueError(f"{first.name} starts {gap:.3g} off in {label} from the end of "
+                                 f"the trajectory it follows (allowed {tol:g})")
+        return JointTrajectory(self._segs + rest, other.points, self._q_before)
+
     def _check_new(self, seg: _Segment, params: ExcavatorParameters):
         JointTrajectory([seg]).check_limits(params)
 

@@ -69,7 +69,6 @@ def auto_strategy_supervisor(scenario: Scenario, params: ExcavatorParameters, so
     penetration from the reference's current state to H (quintic, continuous in position,
     velocity and acceleration) and then follows the drag and curl of the hard-soil path."""
     from controller.strategy import AutoStrategySupervisor
-    from controller.trajectory import JointTrajectory
 
     def replan(strategy, t, q, dq, reference):
         hard = build_trajectory(scenario, params, strategy)
@@ -80,8 +79,7 @@ def auto_strategy_supervisor(scenario: Scenario, params: ExcavatorParameters, so
         head = reference.replan_from_state(t, q_r, dq_r, ddq_r, hard.points["H"], duration,
                                            "penetration", params=params)
         tail = build_trajectory(scenario, params, strategy, t0=head.t_end - seg_pen[2])
-        rest = [seg for seg in tail._segs if seg.name in ("drag", "curl")]
-        return JointTrajectory(head._segs + tuple(rest), tail.points)
+        return head.followed_by(tail, ("drag", "curl"))
 
     def depth_of(x, y):
         return soil.depth_of_cut((x, y))

@@ -364,6 +364,35 @@ def test_replan_from_state_is_continuous():
         assert np.abs(a - b).max() < 1e-13
 
 
+def test_followed_by_joins_a_replanned_penetration_to_the_planned_drag_and_curl():
+    # What the auto strategy does (studies/run.py): re-plan the rest of the penetration from
+    # the reference's state to H, then follow a hard-soil path shifted to start its drag there.
+    d = TABLE4[3]
+    soft = dig_path(d["A"], d["H"], d["B"], d["alpha"], "penetration-curl")
+    hard = dig_path(d["A"], d["H"], d["B"], d["alpha"], "penetration-drag-curl")
+    pen = [s for s in hard.segments if s[0] == "penetration"][0]
+    t = 1.0
+    head = soft.replan_from_state(t, *soft.evaluate(t), hard.points["H"], 2.0, "penetration")
+    tail = dig_path(d["A"], d["H"], d["B"], d["alpha"], "penetration-drag-curl",
+                    t0=head.t_end - pen[2])
+    joined = head.followed_by(tail, ("drag", "curl"))
+    assert [s[0] for s in joined.segments][-2:] == ["drag", "curl"]
+    assert joined.t_end == pytest.approx(tail.t_end, abs=1e-12)
+    # continuous at the junction (both sides at rest at H) and equal to the tail after it
+    for a, b in zip(joined.evaluate(head.t_end - 1e-7), joined.evaluate(head.t_end + 1e-7)):
+        assert np.abs(a - b).max() < 1e-6
+    t_curl = tail.segments[-1][1] + 0.5
+    for a, b in zip(joined.evaluate(t_curl), tail.evaluate(t_curl)):
+        assert np.array_equal(a, b)
+    # a tail that does not start where the head ends is refused, naming the segment
+    late = dig_path(d["A"], d["H"], d["B"], d["alpha"], "penetration-drag-curl",
+                    t0=head.t_end - pen[2] + 0.1)
+    with pytest.raises(ValueError, match="drag starts at t"):
+        head.followed_by(late, ("drag", "curl"))
+    with pytest.raises(ValueError, match="names"):
+        head.followed_by(tail, ("swing",))
+
+
 def test_from_waypoints_rest_to_rest():
     qs = np.array([[0.4, 1.9, 2.5], [0.2, 1.9, 2.5], [0.2, 1.5, 1.2]])
     traj = from_waypoints([1.0, 3.0, 6.0], qs, ["down", "curl"])
