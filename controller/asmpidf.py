@@ -267,6 +267,16 @@ class ASMPIDF:
         self._t, self._e, self._de = float(t), e, de
         self._store()
 
+    def implicit_law(self) -> dict:
+        """The state :meth:`torque` uses, for evaluating it inside the implicit solve
+        (models/implicit_control.py): t (s) of the last sample, e (rad) and int_e (rad s) there,
+        the frozen gains kp, ki, kd, the sliding surface's k1, k2, the fuzzy gain (N m) and
+        range (rad/s), and the torque limit (N m or None); arrays (3,)."""
+        kp, ki, kd = self._k
+        return dict(t=self._t, e=self._e, int_e=self._int, kp=kp, ki=ki, kd=kd, k1=self.k1,
+                    k2=self.k2, fuzzy_gain=self.fuzzy_gain, s_range=self.s_range,
+                    torque_limit=self.torque_limit)
+
     def signals(self) -> dict:
         """Signals at the last accepted sample t (s): s (rad/s), e (rad), de (rad/s), int_e (rad s),
         kp, ki, kd, u_pid, u_f, u (N m, saturated), each an array (3,)."""

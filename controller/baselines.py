@@ -106,6 +106,14 @@ class PIDController:
         self._int = self._int + h * 0.5 * (self._e + e) * live
         self._t, self._e, self._de = float(t), e, de
 
+    def implicit_law(self) -> dict:
+        """:meth:`torque`'s state in the form of ASMPIDF.implicit_law (no sliding surface and
+        no fuzzy term: k1 = k2 = fuzzy_gain = 0)."""
+        zero = np.zeros(3)
+        return dict(t=self._t, e=self._e, int_e=self._int, kp=self.kp, ki=self.ki, kd=self.kd,
+                    k1=zero, k2=zero, fuzzy_gain=zero, s_range=np.ones(3),
+                    torque_limit=self.torque_limit)
+
     def signals(self) -> dict:
         """e (rad), de (rad/s), int_e (rad s), u (N m) at the last accepted sample."""
         u = saturate(self._raw(self._e, self._int, self._de), self.torque_limit)

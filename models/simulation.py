@@ -25,7 +25,9 @@ import numpy as np
 from controller.kinematics import relative_rotations
 from models import io
 from models.excavator import JOINT_NAMES, ExcavatorModel
-from models.parameters import ParameterSet, param
+from models.parameters import ParameterError, ParameterSet, param
+
+CONTROLLER_HOLDS = ("zoh", "implicit")
 
 
 @dataclass(frozen=True)
@@ -42,10 +44,18 @@ class SolverSettings(ParameterSet):
                                    high_open=False)
     newton_rel_tol: float = param(1e-6, "-", "EXUDYN_NOTES: 1e-8 stalls on stiff penalties, "
                                   "1e-6 gave the same result", low=0.0, high=1.0)
+    controller_hold: str = param("zoh", "-", "zoh: the controller's torque is sampled at the "
+                                 "step start and held; implicit: its law is evaluated inside "
+                                 "Newton at the end-of-step state (models/implicit_control.py)")
     joint_limit_margin: float = param(math.radians(5.0), "rad", "assumed: the mechanical end "
                                       "stops sit 5 deg beyond the Eq. 7 path limits; a joint "
                                       "past them is a failed run", low=0.0, low_open=False)
     _prefix: str = field(default="solver", repr=False, compare=False)
+
+    def _check(self):
+        if self.controller_hold not in CONTROLLER_HOLDS:
+            raise ParameterError(f"solver.controller_hold = {self.controller_hold!r}: allowed "
+                                 f"{', '.join(CONTROLLER_HOLDS)}")
 
 
 class Controller(Protocol):
@@ -225,6 +235,17 @@ class Simulation:
         sc = exu.SystemContainer()
         mbs = sc.AddSystem()
         handles = self.model.build(mbs, q0, dq0)
+        implicit = None
+        if self.solver.controller_hold == "implicit":
+            if not hasattr(self.controller, "implicit_law"):
+                raise ValueError("solver.controller_hold: 'implicit' needs a controller with an "
+                                 "implicit_law (asmpidf or pid), not "
+                                 f"{type(self.controller).__name__}")
+            from models.implicit_control import ImplicitJointControl
+            implicit = ImplicitJointControl(
+                offsets, self.controller.implicit_law()["torque_limit"] is not None)
+            implicit.build(mbs, handles.tree)
+        self._implicit = implicit   # outlives the system (its user function is referenced)
         if self.soil is not None:
             self.soil.build(mbs, handles, self.model)
         extra_names = tuple(self.soil.extra_series()) if self.soil is not None else ()
@@ -286,7 +307,10 @@ class Simulation:
             tau = np.asarray(self.controller.torque(t_n, q, dq, ref), dtype=float)
             if not np.all(np.isfinite(tau)):
                 return fail(t_n, "the controller returned a NaN or infinite torque")
-            mbs_.SetObjectParameter(tree, "jointForceVector", tau)
+            if implicit is None:
+                mbs_.SetObjectParameter(tree, "jointForceVector", tau)
+            else:        # the law itself runs in the solve; tau is its value at t_n (logged)
+                implicit.set_state(t_n, self.controller.implicit_law(), ref)
             state["tau"] = tau
             log.record(t_n, q, dq, ref, tau, force, ref_obj.segment_at(t_n), extra)
             state["t_last"] = t_n

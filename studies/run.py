@@ -21,6 +21,7 @@ from models.simulation import SolverSettings, Simulation
 
 SOIL_MODELS = ("combined", "fee", "elastic", "none")
 ROCK_PENALTY = 1e8   # N/m, see build_soil
+FEE_INTERVAL = 0.01  # s of simulated time between evaluations of the FEE resistance (build_soil)
 
 
 @dataclass(frozen=True)
@@ -160,11 +161,12 @@ def build_soil(scenario: Scenario, config: RunConfig, params: ExcavatorParameter
                              block=(spec.x_min, spec.x_max, scenario.ground_y - spec.depth),
                              contact_stiffness=ROCK_PENALTY)
     # The FEE's trial-wedge minimisation costs ~0.3 ms; depth and cutting direction change by
-    # ~0.1 mm and ~0.01 rad a step, so the resistance is re-evaluated every 10th call (10 ms of
-    # cutting at h = 1 ms) and held in between: the force then lags by at most ~1 % (for sand
-    # d(P)/P ~ 2 dd/d, dd ~ 1 mm at d >= 0.2 m).  A fixed count rather than a change
-    # threshold keeps the run a smooth function of its inputs (two bodies equal to round-off
-    # give the same dig to round-off).
+    # ~0.1 mm and ~0.01 rad a millisecond, so the resistance is re-evaluated every 10 ms of
+    # cutting (every 10th call at h = 1 ms, every step from h = 10 ms) and held in between:
+    # the force then lags by at most ~1 % (for sand d(P)/P ~ 2 dd/d, dd ~ 1 mm at
+    # d >= 0.2 m).  A fixed count rather than a change threshold keeps the run a smooth
+    # function of its inputs (two bodies equal to round-off give the same dig to round-off).
+    every = max(1, int(round(FEE_INTERVAL / config.solver.step_size)))
     last = {"calls": 0, "value": 0.0}
     # The bucket floor at the edge runs from the tip toward the heel (the teeth lie along the
     # bottom plate), in the bucket link frame heel_local - tip_local.
@@ -179,7 +181,7 @@ def build_soil(scenario: Scenario, config: RunConfig, params: ExcavatorParameter
         speed = math.hypot(velocity[0], velocity[1])
         direction = velocity / speed if speed > 1e-6 else -blade
         last["calls"] += 1
-        if last["calls"] % 10 != 1:
+        if (last["calls"] - 1) % every != 0:
             return last["value"]
         force = cutting.cutting_force_vector(direction, blade, depth, params.bucket_width,
                                              material, gravity=params.gravity)
