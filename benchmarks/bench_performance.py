@@ -37,10 +37,11 @@ Parts (``--parts``, default all; ``--quick`` = rtf userfn modes profile):
     5.5 s simulated a run) with 1 and with 2 worker processes (fresh output directories, the
     FE soil cache warmed first, figures off), and the ratio.
 ``convergence``
-    Step-size convergence of scenario 1 (sand) and 3 (clay): peak tip force and the three
-    joints' steady-state error at h = 2e-3, 1e-3 and 2.5e-4 s; differences against the
-    4x smaller step (the issue's "default settings" criterion: within 1 %).  Relative
-    differences and, for the steady-state error (itself a % of the joint's travel), the
+    Step-size convergence of scenarios 1 (sand), 3 (clay) and 5 (rock) for both controller
+    holds: zero-order hold at h = 2e-3, 1e-3, 2.5e-4 s and the implicit hold at 4e-3, 1e-3,
+    2.5e-4 s.  Peak tip force and the three joints' steady-state error; differences against
+    the 4x smaller step (the issue's "default settings" criterion: within 1 %) and against
+    the finest step.  For the steady-state error (itself a % of the joint's travel) the
     absolute difference in percentage points.
 ``profile``
     cProfile of scenario 1's run (default settings): the top 15 functions by internal time,
@@ -90,7 +91,9 @@ PARTS = ("rtf", "userfn", "modes", "sweep", "convergence", "profile")
 QUICK_PARTS = ("rtf", "userfn", "modes", "profile")
 DEFAULT_OUT = Path(__file__).resolve().parents[1] / "results" / "benchmarks" / "performance.json"
 FORMAT = "vexcavator-performance-1"
-STEP_SIZES = (2e-3, 1e-3, 2.5e-4)        # s; the last is the reference (4x smaller than 1 ms)
+# s, per controller hold (models/simulation.py); each h is compared with h / 4 when that is in
+# the list (the issue's criterion) and with the finest step
+STEP_SIZES = {"zoh": (2e-3, 1e-3, 2.5e-4), "implicit": (4e-3, 1e-3, 2.5e-4)}
 TARGET_RTF = 100.0
 
 
@@ -195,6 +198,7 @@ def run_summary(result, wall_total: float) -> dict:
                 real_time_factor=s["real_time_factor"], n_steps=n_steps,
                 us_per_step=1e6 * s["wall_time_s"] / n_steps,
                 tip_force_peak_N=s["tip_force_peak_N"],
+                step_size_s=s.get("step_size_s"), controller_hold=s.get("controller_hold"),
                 steady_state_error_pct={j: joints.get(j, {}).get("steady_state_error_pct")
                                         for j in JOINT_NAMES},
                 steady_state_error_rad={j: joints.get(j, {}).get("steady_state_error_rad")
@@ -209,15 +213,16 @@ class Runs:
         self.repeats = repeats
         self.done = {}
 
-    def get(self, number: int, soil_model: str = "combined", step_size: float = 1e-3,
-            timed: bool = True, backend: str = "python") -> dict:
-        key = (number, soil_model, step_size, backend)
+    def get(self, number: int, soil_model: str = "combined", step_size: float = 0.0,
+            timed: bool = True, backend: str = "python", hold: str = "auto") -> dict:
+        """step_size 0 and hold 'auto' are the default settings (SolverSettings)."""
+        key = (number, soil_model, step_size, backend, hold)
         have = self.done.get(key)
         if have is not None and (have["timed"] or not timed):
             return have
         scenario = paper_scenario(number)
-        config = RunConfig(soil_model=soil_model, solver=SolverSettings(step_size=step_size),
-                           contact_backend=backend)
+        config = RunConfig(soil_model=soil_model, contact_backend=backend,
+                           solver=SolverSettings(step_size=step_size, controller_hold=hold))
 
         def once():
             t0 = time.perf_counter()
@@ -253,8 +258,8 @@ def part_rtf(runs: Runs, scenarios) -> dict:
                      fmt(floor["real_time_factor"], ".2f"), fmt(floor["us_per_step"], ".0f"),
                      fmt(ratio, ".3f"), fmt(TARGET_RTF / coupled["real_time_factor"], ".0f"),
                      "ok" if coupled["success"] and floor["success"] else "FAILED"])
-    print_table("real-time factor at default settings (h = 1 ms, 10 modes, ASMPIDF); "
-                "floor = links alone in free air",
+    print_table("real-time factor at default settings (implicit hold, h = 4 ms, 10 modes, "
+                "ASMPIDF); floor = links alone in free air",
                 ["run", "RTF coupled", "us/step", "total s", "RTF floor", "us/step floor",
                  "coupled/floor", "x to RTF 100", "status"], rows)
     for n in scenarios:
@@ -326,10 +331,11 @@ def _free_air(number: int, controller: str):
     trajectory = build_trajectory(scenario, params)
     if controller == "constant":
         ctrl = ConstantTorqueController(params)
-        settings = SolverSettings(joint_limit_margin=100.0)   # the arm falls: no limit stop
+        settings = SolverSettings(joint_limit_margin=100.0, step_size=1e-3,
+                                  controller_hold="zoh")   # the arm falls: no limit stop
     else:
         ctrl = build_controller(RunConfig(controller=controller), params)
-        settings = SolverSettings()
+        settings = SolverSettings(step_size=1e-3, controller_hold="zoh")
     sim = Simulation(scenario.name, ExcavatorModel(params), ctrl, trajectory, solver=settings)
     t0 = time.perf_counter()
     with quiet_stdout():
@@ -357,11 +363,12 @@ def part_userfn(runs: Runs, number: int = 1) -> dict:
     s, r, times = best_of(rep, lambda: _free_air(number, "asmpidf"))
     add("d_asmpidf", "Simulation, free air, ASMPIDF", s, r["n_steps"], times,
         dict(success=r["success"], message=r["message"]))
-    coupled = runs.get(number, "combined")
-    add("e_combined", "Simulation, combined soil, ASMPIDF (default run)",
+    # the ladder compares layers at one step and hold: h = 1 ms, zero-order hold
+    coupled = runs.get(number, "combined", 1e-3, hold="zoh")
+    add("e_combined", "Simulation, combined soil, ASMPIDF (h = 1 ms, zoh)",
         coupled["solver_wall_s"], coupled["n_steps"], coupled["solver_wall_all_s"],
         dict(success=coupled["success"], message=coupled["message"]))
-    symbolic = runs.get(number, "combined", backend="symbolic")
+    symbolic = runs.get(number, "combined", 1e-3, backend="symbolic", hold="zoh")
     us = {x["key"]: x["us_per_step"] for x in ladder}
     symbolic_us = 1e6 * symbolic["solver_wall_s"] / symbolic["n_steps"]
     contact_compare = dict(
@@ -389,7 +396,7 @@ def part_userfn(runs: Runs, number: int = 1) -> dict:
                      fmt(100 * x["us_per_step"] / us["e_combined"], ".1f"),
                      fmt(1e6 / x["us_per_step"] * 1e-3, ".1f"), x["n_steps"]])
         prev = x["us_per_step"]
-    print_table(f"cost per accepted step, scenario {number}, h = 1 ms (RTF = 1000 / us)",
+    print_table(f"cost per accepted step, scenario {number}, h = 1 ms, zero-order hold (RTF = 1000 / us)",
                 ["layer", "us/step", "added", "% of default", "RTF", "steps"], rows)
     print(f"  controller (ASMPIDF vs constant torque): {costs['controller_asmpidf_us']:.1f} "
           f"us/step; contact callback + soil update (combined vs none): "
@@ -548,67 +555,71 @@ def _sweep_throughput(repeats: int) -> dict:
 # part: step-size convergence
 
 
-def part_convergence(runs: Runs, scenarios=(1, 3)) -> dict:
+def _differences(r: dict, ref: dict) -> dict:
+    """Peak-force and steady-state-error differences of run r from run ref."""
+    if not (r["success"] and ref["success"]):
+        return {}
+    d = dict(peak_force_rel_diff=rel_diff(r["tip_force_peak_N"], ref["tip_force_peak_N"]),
+             sse_rel_diff={j: rel_diff(r["steady_state_error_pct"][j],
+                                       ref["steady_state_error_pct"][j]) for j in JOINT_NAMES},
+             sse_abs_diff_pct_points={
+                 j: abs(r["steady_state_error_pct"][j] - ref["steady_state_error_pct"][j])
+                 for j in JOINT_NAMES})
+    d["within_1pct_relative"] = bool(d["peak_force_rel_diff"] <= 0.01 and all(
+        v <= 0.01 for v in d["sse_rel_diff"].values()))
+    d["within_1pct_force_and_1pp_sse"] = bool(d["peak_force_rel_diff"] <= 0.01 and all(
+        v <= 1.0 for v in d["sse_abs_diff_pct_points"].values()))
+    return d
+
+
+def part_convergence(runs: Runs, scenarios=(1, 3, 5)) -> dict:
     out, rows, failed = {}, [], []
-    ref_h = min(STEP_SIZES)
     for n in scenarios:
-        res = {}
-        for h in STEP_SIZES:
-            # results are deterministic: each step size is run once (the 1 ms run is the rtf
+        out[f"scenario{n}"] = {}
+        for hold, steps in STEP_SIZES.items():
+            # deterministic results: each step size is run once (the zoh 1 ms run is the rtf
             # part's when that ran)
-            res[h] = runs.get(n, "combined", h, timed=False)
-        ref = res[ref_h]
-        entry = {"reference_step_s": ref_h, "runs": {}}
-        for h in STEP_SIZES:
-            r = res[h]
-            d = dict(step_s=h, success=r["success"], message=r["message"],
-                     real_time_factor=r["real_time_factor"], us_per_step=r["us_per_step"],
-                     tip_force_peak_N=r["tip_force_peak_N"],
-                     steady_state_error_pct=r["steady_state_error_pct"],
-                     steady_state_error_rad=r["steady_state_error_rad"])
-            if h != ref_h and r["success"] and ref["success"]:
-                d["peak_force_rel_diff"] = rel_diff(r["tip_force_peak_N"],
-                                                    ref["tip_force_peak_N"])
-                d["sse_rel_diff"] = {j: rel_diff(r["steady_state_error_pct"][j],
-                                                 ref["steady_state_error_pct"][j])
-                                     for j in JOINT_NAMES}
-                d["sse_abs_diff_pct_points"] = {
-                    j: abs(r["steady_state_error_pct"][j] - ref["steady_state_error_pct"][j])
-                    for j in JOINT_NAMES}
-                d["within_1pct_relative"] = bool(
-                    d["peak_force_rel_diff"] <= 0.01
-                    and all(v <= 0.01 for v in d["sse_rel_diff"].values()))
-                d["within_1pct_force_and_1pp_sse"] = bool(
-                    d["peak_force_rel_diff"] <= 0.01
-                    and all(v <= 1.0 for v in d["sse_abs_diff_pct_points"].values()))
-            entry["runs"][f"{h:g}"] = d
-            ok = r["success"]
-            sse = r["steady_state_error_pct"]
-            rows.append([f"scenario {n} ({paper_scenario(n).soil})", f"{h:g}",
-                         "ok" if ok else "FAILED", fmt(r["real_time_factor"], ".2f"),
-                         fmt(r["tip_force_peak_N"], ".1f") if ok else "-",
-                         fmt(100 * d.get("peak_force_rel_diff", math.nan), ".2f"),
-                         " ".join(fmt(sse[j], ".1e") for j in JOINT_NAMES) if ok else "-",
-                         " ".join(fmt(100 * d.get("sse_rel_diff", {}).get(j, math.nan), ".1f")
-                                  for j in JOINT_NAMES),
-                         " ".join(fmt(d.get("sse_abs_diff_pct_points", {}).get(j, math.nan),
-                                      ".0e") for j in JOINT_NAMES)])
-            if not ok:
-                # is it the soil or the sampled-data controller? the same step in free air
-                free = runs.get(n, "none", h, timed=False)
-                d["free_air_same_step"] = dict(success=free["success"],
-                                               message=free["message"])
-                failed.append(f"scenario {n}, h = {h:g} s: {r['message']}; in free air: "
-                              + ("ok" if free["success"] else free["message"]))
-        out[f"scenario{n}"] = entry
-    print_table(f"step-size convergence against h = {ref_h:g} s (combined soil, ASMPIDF)",
-                ["run", "h s", "status", "RTF", "peak F N", "dF %", "SSE % (b a k)",
-                 "dSSE rel % (b a k)", "dSSE pp (b a k)"], rows)
+            res = {h: runs.get(n, "combined", h, timed=False, hold=hold) for h in steps}
+            finest = min(steps)
+            entry = {"finest_step_s": finest, "runs": {}}
+            for h in steps:
+                r = res[h]
+                d = dict(step_s=h, success=r["success"], message=r["message"],
+                         real_time_factor=r["real_time_factor"], us_per_step=r["us_per_step"],
+                         tip_force_peak_N=r["tip_force_peak_N"],
+                         steady_state_error_pct=r["steady_state_error_pct"],
+                         steady_state_error_rad=r["steady_state_error_rad"])
+                quarter = next((k for k in steps if abs(k - h / 4) < 1e-12), None)
+                if quarter is not None:
+                    d["vs_quarter_step"] = _differences(r, res[quarter])
+                if h != finest:
+                    d["vs_finest_step"] = _differences(r, res[finest])
+                entry["runs"][f"{h:g}"] = d
+                ok = r["success"]
+                q4 = d.get("vs_quarter_step", {})
+                fine = d.get("vs_finest_step", {})
+                rows.append([f"scenario {n} ({paper_scenario(n).soil})", hold, f"{h:g}",
+                             "ok" if ok else "FAILED", fmt(r["real_time_factor"], ".2f"),
+                             fmt(r["tip_force_peak_N"], ".1f") if ok else "-",
+                             fmt(100 * q4.get("peak_force_rel_diff", math.nan), ".2f"),
+                             fmt(100 * fine.get("peak_force_rel_diff", math.nan), ".2f"),
+                             " ".join(fmt(q4.get("sse_abs_diff_pct_points", {}).get(j, math.nan),
+                                          ".0e") for j in JOINT_NAMES)])
+                if not ok:
+                    # the soil or the controller? the same step in free air
+                    free = runs.get(n, "none", h, timed=False, hold=hold)
+                    d["free_air_same_step"] = dict(success=free["success"],
+                                                   message=free["message"])
+                    failed.append(f"scenario {n}, {hold}, h = {h:g} s: {r['message']}; in free "
+                                  "air: " + ("ok" if free["success"] else free["message"]))
+            out[f"scenario{n}"][hold] = entry
+    print_table("step-size convergence (combined soil, ASMPIDF; controller hold zoh or "
+                "implicit)", ["run", "hold", "h s", "status", "RTF", "peak F N",
+                              "dF % vs h/4", "dF % vs finest", "dSSE pp vs h/4 (b a k)"], rows)
     for line in failed:
         print(f"  failed: {line}")
-    print("  dF: relative difference of the peak tip force; SSE: steady-state error, % of the "
-          "joint's travel (b a k = boom arm bucket); dSSE rel: relative, dSSE pp: absolute "
-          "(percentage points)")
+    print("  dF: relative difference of the peak tip force; dSSE pp: steady-state error "
+          "difference in percentage points of the joint's travel (b a k = boom arm bucket)")
     return out
 
 

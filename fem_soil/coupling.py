@@ -115,7 +115,7 @@ class SoilCoupling:
         self.width = width
         self.reaction = reaction
         self.rock = rock
-        self.cutting_force = cutting_force        # (edge, velocity, phi, depth) -> N
+        self.cutting_force = cutting_force        # (edge, velocity, phi, depth, dt) -> N
         self.bearing_pressure = bearing_pressure  # depth -> Pa
         self.settings = settings if settings is not None else ContactSettings()
         self.capacity = capacity
@@ -473,7 +473,7 @@ class SoilCoupling:
                 self._v_filtered = self._v_filtered + a * (v - self._v_filtered)
             if self.reaction != "elastic" and depth > 0.0:
                 if k == 0 and self.cutting_force is not None:
-                    f_max = float(self.cutting_force(r, self._v_filtered, phi, depth))
+                    f_max = float(self.cutting_force(r, self._v_filtered, phi, depth, dt))
                 elif k >= 1 and self.bearing_pressure is not None:
                     f_max = float(self.bearing_pressure(depth)) * self.width * s.heel_breadth
             delta = self._delta[k] if self._frozen is not None else np.zeros(2)

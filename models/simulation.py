@@ -1,18 +1,28 @@
 """Simulation: joins the excavator model, a controller, a reference (the scenario's joint
 trajectory) and optionally the soil, runs Exudyn, and returns a Result.
 
-Time stepping: implicit generalized-alpha (Exudyn), fixed step ``h``.  The controller is a
-sampled-data controller, as in the paper's ADAMS/Control-Simulink co-simulation with a
-communication interval: at the start of every accepted step t_n the state (q_n, dq_n) is read,
-the controller's internal states are advanced from t_{n-1} to t_n (once per accepted step; a
-retried step sees the same t_n and does not advance them again), and the torque it returns is
-held over [t_n, t_{n+1}] (zero-order hold).  The soil contact, which is stiff, is *not* held:
-it acts inside the Newton iteration through Exudyn connectors (fem_soil coupling).
+Time stepping: implicit generalized-alpha (Exudyn), fixed step ``h``.  At the start of every
+accepted step t_n the state (q_n, dq_n) is read and the controller's internal states (integral,
+adaptive gains) are advanced from t_{n-1} to t_n (once per accepted step; a retried step sees
+the same t_n and does not advance them again).  The torque is then applied in one of two ways
+(``SolverSettings.controller_hold``):
+
+* ``zoh``: computed from the state at t_n and held over [t_n, t_{n+1}] (zero-order hold, a
+  sampled-data controller as in a co-simulation with a communication interval).  The tuned
+  loop is stable up to a 2.05 ms hold, so h = 1 ms.
+* ``implicit`` (default for the ASMPIDF and the PID): the same control law evaluated by Exudyn
+  inside the Newton iteration at the end-of-step state (models/implicit_control.py); only the
+  integral and the gains are sampled.  No hold delay, so the step is set by accuracy: h = 4 ms
+  agrees with h = 1 ms within 0.6 % in peak force on the soil scenarios (README, Performance).
+
+The soil contact, which is stiff, is never held: it acts inside the Newton iteration
+(fem_soil coupling).
 
 This module and models/excavator.py are where Exudyn's API is used.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -27,14 +37,20 @@ from models import io
 from models.excavator import JOINT_NAMES, ExcavatorModel
 from models.parameters import ParameterError, ParameterSet, param
 
-CONTROLLER_HOLDS = ("zoh", "implicit")
+CONTROLLER_HOLDS = ("auto", "zoh", "implicit")
+# Default step per hold (SolverSettings.step_size = 0): the largest whose results agree with a
+# 4x smaller step within 1 % in peak tip force and steady-state error on the soil scenarios 1
+# and 3 (benchmarks/bench_performance.py, convergence; README, Performance).  The zero-order
+# hold cannot go beyond ~2 ms: the tuned loop is stable up to a 2.05 ms hold.
+AUTO_STEP = {"zoh": 1e-3, "implicit": 4e-3}
 
 
 @dataclass(frozen=True)
 class SolverSettings(ParameterSet):
     """Time integration settings (implicit generalized-alpha)."""
-    step_size: float = param(1e-3, "s", "chosen: results agree with h/4 (see README, "
-                             "Performance)", low=0.0, high=1.0)
+    step_size: float = param(0.0, "s", "0: the hold's default, 4 ms implicit, 1 ms zero-order "
+                             "hold (AUTO_STEP: results agree with h/4 within 1 %, README, "
+                             "Performance)", low=0.0, low_open=False, high=1.0)
     end_time: float = param(0.0, "s", "0 means the reference's end plus settle_time", low=0.0,
                             low_open=False, high=1e4)
     settle_time: float = param(1.0, "s", "assumed: time after the last move to judge settling",
@@ -44,9 +60,11 @@ class SolverSettings(ParameterSet):
                                    high_open=False)
     newton_rel_tol: float = param(1e-6, "-", "EXUDYN_NOTES: 1e-8 stalls on stiff penalties, "
                                   "1e-6 gave the same result", low=0.0, high=1.0)
-    controller_hold: str = param("zoh", "-", "zoh: the controller's torque is sampled at the "
+    controller_hold: str = param("auto", "-", "zoh: the controller's torque is sampled at the "
                                  "step start and held; implicit: its law is evaluated inside "
-                                 "Newton at the end-of-step state (models/implicit_control.py)")
+                                 "Newton at the end-of-step state (models/implicit_control.py); "
+                                 "auto: implicit for controllers that have an implicit law "
+                                 "(ASMPIDF, PID), else zoh")
     joint_limit_margin: float = param(math.radians(5.0), "rad", "assumed: the mechanical end "
                                       "stops sit 5 deg beyond the Eq. 7 path limits; a joint "
                                       "past them is a failed run", low=0.0, low_open=False)
@@ -56,6 +74,15 @@ class SolverSettings(ParameterSet):
         if self.controller_hold not in CONTROLLER_HOLDS:
             raise ParameterError(f"solver.controller_hold = {self.controller_hold!r}: allowed "
                                  f"{', '.join(CONTROLLER_HOLDS)}")
+
+    def resolved(self, has_implicit_law: bool) -> "SolverSettings":
+        """A copy with the hold and the step made concrete: 'auto' becomes 'implicit' when the
+        controller has an implicit law, else 'zoh'; step_size 0 becomes AUTO_STEP[hold]."""
+        hold = self.controller_hold
+        if hold == "auto":
+            hold = "implicit" if has_implicit_law else "zoh"
+        step = self.step_size if self.step_size > 0 else AUTO_STEP[hold]
+        return dataclasses.replace(self, controller_hold=hold, step_size=step)
 
 
 class Controller(Protocol):
@@ -195,7 +222,8 @@ class Simulation:
         self.model = model
         self.controller = controller
         self.reference = reference
-        self.solver = solver if solver is not None else SolverSettings()
+        self.solver = (solver if solver is not None else SolverSettings()).resolved(
+            hasattr(controller, "implicit_law"))
         self.soil = soil
         self.supervisor = supervisor
         self.meta = dict(meta or {})
@@ -368,5 +396,7 @@ def summarize(result: Result, sim: Simulation | None = None) -> dict[str, Any]:
     )
     if result.tip.size:
         summary["tip_final_m"] = result.tip[-1].tolist()
+    if sim is not None:
+        summary.update(step_size_s=sim.solver.step_size, controller_hold=sim.solver.controller_hold)
     summary.update(result.meta.get("summary_extra", {}))
     return summary

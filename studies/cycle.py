@@ -101,7 +101,7 @@ def run_cycles(n_cycles: int, soil: str = "sand", scenario_number: int = 1, out_
                layer: float = 0.15, vtk_frames: int = 0) -> dict:
     """Run ``n_cycles`` digging cycles; returns (and writes to out_dir/cycles.json) the
     per-cycle productivity."""
-    from models.simulation import SolverSettings
+    from models.simulation import AUTO_STEP, SolverSettings
     from studies.run import RunConfig, run_scenario
 
     if not (isinstance(n_cycles, int) and 1 <= n_cycles <= 50):
@@ -138,11 +138,13 @@ def run_cycles(n_cycles: int, soil: str = "sand", scenario_number: int = 1, out_
         payload = rho * volume
         q_lift = dig.q[-1]
         j_full = swing_inertia(q_lift, params, payload)
-        out = simulate_swing(j_full, SWING_ANGLE, SWING_TIME, config.solver.step_size)
+        # the swing's own sampled computed-torque law is held over each step (zero-order hold)
+        swing_step = config.solver.step_size or AUTO_STEP["zoh"]
+        out = simulate_swing(j_full, SWING_ANGLE, SWING_TIME, swing_step)
         q_dump = np.array([q_lift[0], q_lift[1], DUMP_BUCKET_ANGLE])
         dump = _free_air(q_lift, q_dump, 1.5, "dump", params, SolverSettings(settle_time=0.3))
         back = simulate_swing(swing_inertia(q_dump, params, 0.0), -SWING_ANGLE, SWING_TIME,
-                              config.solver.step_size)
+                              swing_step)
         if soil_model is not None:
             profile = (soil_model.surface.x.copy(), soil_model.surface.h.copy())
         upcoming, upcoming_error, q_next = None, None, None

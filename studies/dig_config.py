@@ -24,7 +24,8 @@ Format (SI units; points in the paper's Table 4 frame)::
     name = "asmpidf"                       # asmpidf | pid | computed-torque
     # optional gain overrides by dotted name, e.g. "boom.kp0" = 4000.0
 
-    [solver]                               # optional: step_size, end_time, settle_time (s)
+    [solver]                               # optional: step_size, end_time, settle_time (s),
+    #                                        controller_hold ("auto", "implicit", "zoh")
 
     [durations]                            # optional segment durations, s
     penetration = 5.0

@@ -161,28 +161,29 @@ def build_soil(scenario: Scenario, config: RunConfig, params: ExcavatorParameter
                              block=(spec.x_min, spec.x_max, scenario.ground_y - spec.depth),
                              contact_stiffness=ROCK_PENALTY)
     # The FEE's trial-wedge minimisation costs ~0.3 ms; depth and cutting direction change by
-    # ~0.1 mm and ~0.01 rad a millisecond, so the resistance is re-evaluated every 10 ms of
-    # cutting (every 10th call at h = 1 ms, every step from h = 10 ms) and held in between:
-    # the force then lags by at most ~1 % (for sand d(P)/P ~ 2 dd/d, dd ~ 1 mm at
-    # d >= 0.2 m).  A fixed count rather than a change threshold keeps the run a smooth
-    # function of its inputs (two bodies equal to round-off give the same dig to round-off).
-    every = max(1, int(round(FEE_INTERVAL / config.solver.step_size)))
-    last = {"calls": 0, "value": 0.0}
+    # ~0.1 mm and ~0.01 rad a millisecond, so the resistance is re-evaluated after every 10 ms
+    # of cutting (FEE_INTERVAL: every 10th step at h = 1 ms, every step from h = 10 ms) and
+    # held in between: the force then lags by at most ~1 % (for sand d(P)/P ~ 2 dd/d,
+    # dd ~ 1 mm at d >= 0.2 m).  Simulated time rather than a change threshold keeps the run a
+    # smooth function of its inputs (two bodies equal to round-off give the same dig to
+    # round-off).
+    last = {"since": math.inf, "value": 0.0}
     # The bucket floor at the edge runs from the tip toward the heel (the teeth lie along the
     # bottom plate), in the bucket link frame heel_local - tip_local.
     floor_local = ExcavatorModel(params).heel_local[:2] - ExcavatorModel(params).tip_local[:2]
     floor_local = floor_local / np.linalg.norm(floor_local)
 
-    def cutting_resistance(edge, velocity, phi, depth):
+    def cutting_resistance(edge, velocity, phi, depth, dt):
         beta3 = phi[0] + phi[1] + phi[2]
         c3, s3 = math.cos(beta3), math.sin(beta3)
         blade = np.array([c3 * floor_local[0] - s3 * floor_local[1],
                           s3 * floor_local[0] + c3 * floor_local[1]])
         speed = math.hypot(velocity[0], velocity[1])
         direction = velocity / speed if speed > 1e-6 else -blade
-        last["calls"] += 1
-        if (last["calls"] - 1) % every != 0:
+        last["since"] += dt
+        if last["since"] < FEE_INTERVAL - 1e-9:
             return last["value"]
+        last["since"] = 0.0
         force = cutting.cutting_force_vector(direction, blade, depth, params.bucket_width,
                                              material, gravity=params.gravity)
         last["value"] = math.hypot(force[0], force[1])

@@ -94,7 +94,7 @@ def test_scalar_evaluation_equals_reference(shared_cache, monkeypatch, number, s
 
     monkeypatch.setattr(SoilCoupling, "pre_step", pre_step)
     cfg = RunConfig(mesh_overrides=COARSE_MESH, soil_model=soil_model,
-                    solver=SolverSettings(end_time=6.0))
+                    solver=SolverSettings(end_time=6.0, step_size=1e-3))
     run_scenario(paper_scenario(number), cfg)
     assert checked["n"] > 100
     if number == 5:
@@ -137,11 +137,76 @@ def test_vectorised_tip_motion_equals_kinematics():
         assert np.abs(velocity[k] - tip_jacobian(q[k], params) @ dq[k]).max() <= 1e-12
 
 
+@pytest.mark.parametrize("name, limit", [("asmpidf", None), ("asmpidf", 3000.0),
+                                         ("pid", None)])
+def test_implicit_torque_law_equals_controller_torque(name, limit):
+    # The symbolic law the implicit hold puts in the kinematic tree (models/implicit_control)
+    # against the controller's own torque() at the same state, after a few samples have moved
+    # the integral and the adaptive gains: the same arithmetic, equal to 1e-12.
+    import exudyn as exu
+
+    from controller.factory import make_controller
+    from controller.kinematics import relative_rotations
+    from models.excavator import ExcavatorModel
+    from models.implicit_control import ImplicitJointControl
+    from models.parameters import ExcavatorParameters
+    sc = exu.SystemContainer()
+    mbs = sc.AddSystem()
+    q0 = np.array([0.4, 1.9, 2.5])
+    handles = ExcavatorModel(ExcavatorParameters()).build(mbs, q0)
+    offsets = q0 - relative_rotations(q0)
+    controller = make_controller(name, torque_limit=limit)
+    controller.reset(0.0, q0, np.zeros(3))
+    rng = np.random.default_rng(2)
+    ref = (q0 + 0.01, np.array([0.1, -0.2, 0.3]), np.array([0.5, 0.1, -0.4]))
+    t = 0.0
+    for _ in range(5):
+        t += 1e-3
+        controller.advance(t, q0 + rng.normal(size=3) * 1e-3, rng.normal(size=3) * 1e-2, ref,
+                           1e-3)
+    law = ImplicitJointControl(offsets, limit is not None)
+    law.build(mbs, handles.tree)
+    law.set_state(t, controller.implicit_law(), ref)
+    for tau in (0.0, 3e-4, 2e-3, 4e-3):
+        q, dq = q0 + rng.normal(size=3) * 2e-3, rng.normal(size=3) * 0.05
+        symbolic = np.array(law._keep[0].Evaluate(mbs, t + tau, 0, list(q - offsets), list(dq)))
+        q_r = ref[0] + ref[1] * tau + 0.5 * ref[2] * tau ** 2
+        python = controller.torque(t + tau, q, dq, (q_r, ref[1] + ref[2] * tau, ref[2]))
+        assert np.abs(symbolic - python).max() <= 1e-12 * np.abs(python).max()
+        if limit is not None:
+            assert np.abs(symbolic).max() <= limit
+
+
+def test_implicit_hold_converges_to_the_zero_order_hold(shared_cache):
+    # Both holds discretise the same continuous law, the zero-order hold with a first-order
+    # error (its half-step delay).  In free air their joint paths differ by 5.4e-5 rad at
+    # h = 1 ms and 2.6e-5 rad at 0.5 ms (measured): the difference halves with h (ratio
+    # 1.7-2.3 allowed) and stays below 4e-5 rad at 0.5 ms.  The computed-torque baseline has
+    # no implicit law and is refused.
+    diff = {}
+    for h in (1e-3, 5e-4):
+        runs = {}
+        for hold in ("zoh", "implicit"):
+            cfg = RunConfig(soil_model="none", solver=SolverSettings(step_size=h,
+                                                                      controller_hold=hold))
+            runs[hold] = run_scenario(paper_scenario(1), cfg)
+            assert runs[hold].success, runs[hold].message
+        diff[h] = np.abs(runs["zoh"].q - runs["implicit"].q).max()
+    assert diff[5e-4] <= 4e-5
+    assert 1.7 <= diff[1e-3] / diff[5e-4] <= 2.3
+    cfg = RunConfig(soil_model="none", controller="computed-torque",
+                    solver=SolverSettings(controller_hold="implicit"))
+    with pytest.raises(ValueError, match="controller_hold"):
+        run_scenario(paper_scenario(1), cfg)
+
+
 def _pair(number, soil, end_time):
     out = {}
     for backend in ("python", "symbolic"):
+        # the settings the tolerances below were measured with (zero-order hold, 1 ms)
         cfg = RunConfig(mesh_overrides=COARSE_MESH, contact_backend=backend,
-                        solver=SolverSettings(end_time=end_time))
+                        solver=SolverSettings(end_time=end_time, step_size=1e-3,
+                                              controller_hold="zoh"))
         out[backend] = run_scenario(paper_scenario(number, soil), cfg)
         assert out[backend].success, (backend, out[backend].message)
     return out["python"], out["symbolic"]

@@ -12,6 +12,7 @@ import pytest
 
 from models.io import read_csv
 from models.scenario import paper_scenario
+from models.simulation import SolverSettings
 from studies.run import RunConfig, run_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -81,8 +82,11 @@ TOML_CASES = [
     ({"obstacle.center": "[5.0, -0.9]", "obstacle.radius": "0.1"}, "obstacle.center"),
     ({"controller.name": '"lqr"'}, "controller.name"),
     ({"controller.name": '"asmpidf"', "controller.boom.kpp": "1.0"}, "controller.boom.kpp"),
-    ({"solver.step_size": "0.0"}, "solver.step_size"),
+    ({"solver.step_size": "2.0"}, "solver.step_size"),
     ({"solver.step_size": "-1e-3"}, "solver.step_size"),
+    ({"solver.controller_hold": '"fast"'}, "solver.controller_hold"),
+    ({"controller.name": '"computed-torque"', "solver.controller_hold": '"implicit"'},
+     "solver.controller_hold"),
     ({"solver.end_time": "inf"}, "solver.end_time"),
     ({"durations.curl": "0.0"}, "durations.curl"),
     ({"durations.curll": "1.0"}, "durations.curll"),
@@ -129,9 +133,11 @@ def _assert_refused(proc, field, out):
 
 def test_a_diverging_run_is_marked_failed_and_keeps_its_time_series(tmp_path):
     # absurd gains: 1e8 N m/rad on the 0.5 kg m^2 bucket is a 14000 rad/s loop, unstable when
-    # sampled at 1 ms; the run must stop with the time and cause, not write garbage
+    # sampled and held at 1 ms (the implicit hold would stay stable: the zero-order hold is
+    # chosen); the run must stop with the time and cause, not write garbage
     cfg = RunConfig(controller="pid", soil_model="none",
-                    controller_overrides=(("bucket.kp0", 1e8),))
+                    controller_overrides=(("bucket.kp0", 1e8),),
+                    solver=SolverSettings(controller_hold="zoh"))
     res = run_scenario(paper_scenario(1), cfg, tmp_path / "run")
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["success"] is False
