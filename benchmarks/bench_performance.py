@@ -12,8 +12,8 @@ Parts (``--parts``, default all; ``--quick`` = rtf userfn modes profile):
 
 ``rtf``
     Real-time factor (simulated s / solver wall s, the project's ``real_time_factor``) of
-    Table 4 scenarios 1, 3 and 5 at the default settings (h = 1 ms, default mesh, 10 modes,
-    ASMPIDF, combined soil), and of the same scenarios with the links alone in free air
+    Table 4 scenarios 1, 3 and 5 at the default settings (implicit controller hold, h = 4 ms,
+    default mesh, 10 modes, ASMPIDF, combined soil), and of the same scenarios with the links alone in free air
     (``soil_model='none'``): the floor, and the ratio coupled / floor.
 ``userfn``
     The cost of the Python user functions, per accepted step (us), on scenario 1, as a ladder
@@ -396,7 +396,8 @@ def part_userfn(runs: Runs, number: int = 1) -> dict:
                      fmt(100 * x["us_per_step"] / us["e_combined"], ".1f"),
                      fmt(1e6 / x["us_per_step"] * 1e-3, ".1f"), x["n_steps"]])
         prev = x["us_per_step"]
-    print_table(f"cost per accepted step, scenario {number}, h = 1 ms, zero-order hold (RTF = 1000 / us)",
+    print_table(f"cost per accepted step, scenario {number}, h = 1 ms, zero-order hold "
+                "(RTF = 1000 / us)",
                 ["layer", "us/step", "added", "% of default", "RTF", "steps"], rows)
     print(f"  controller (ASMPIDF vs constant torque): {costs['controller_asmpidf_us']:.1f} "
           f"us/step; contact callback + soil update (combined vs none): "

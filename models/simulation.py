@@ -13,7 +13,7 @@ the same t_n and does not advance them again).  The torque is then applied in on
 * ``implicit`` (default for the ASMPIDF and the PID): the same control law evaluated by Exudyn
   inside the Newton iteration at the end-of-step state (models/implicit_control.py); only the
   integral and the gains are sampled.  No hold delay, so the step is set by accuracy: h = 4 ms
-  agrees with h = 1 ms within 0.6 % in peak force on the soil scenarios (README, Performance).
+  agrees with h = 1 ms within 0.5 % in peak force on the soil scenarios (README, Performance).
 
 The soil contact, which is stiff, is never held: it acts inside the Newton iteration
 (fem_soil coupling).
