@@ -40,6 +40,8 @@ import exudyn as exu
 import exudyn.itemInterface as eii
 import numpy as np
 
+from models.symbolic import record_user_function
+
 esym = exu.symbolic
 
 # names of the per-step variables of one contact point (values in SI units)
@@ -50,29 +52,6 @@ VARIABLES = ("anchor_x", "anchor_y",      # m: r at which the elastic soil force
              "fdir_x", "fdir_y",          # -: direction of the stored elastic force (or 0)
              "surface_y", "k_normal")     # m, N/m: elastic model's surface and stiffness
 _TINY = 1e-12   # N: guards a division by a zero force norm (never taken: see _edge_law)
-
-
-def _record(mbs, function, item):
-    """Record ``function(mbs, t, itemNumber, displacement, velocity, stiffness, damping,
-    offset)`` as the symbolic spring-force user function of the CartesianSpringDamper
-    ``item``; returns (user function, recorded expression) - both must live as long as the
-    system."""
-    was = esym.GetRecording()
-    esym.SetRecording(True)
-    try:
-        names = ("displacement", "velocity", "stiffness", "damping", "offset")
-        args = dict(mbs=mbs, t=esym.Real("t", 0.0), itemNumber=esym.Real("itemNumber", 0))
-        args.update({name: esym.Vector(name, [0.0] * 3) for name in names})
-        value = esym.Vector(function(**args))
-    finally:
-        esym.SetRecording(was)
-    recorded = {"functionName": function.__name__, "argList": list(args.values()),
-                "argTypeList": ["MainSystem", "Real", "Index"] + ["StdVector3D"] * 5,
-                "returnValue": value, "returnType": "StdVector3D"}
-    user_function = esym.UserFunction()
-    user_function.SetUserFunctionFromDict(mbs, recorded, "springForceUserFunction", item,
-                                          "None")
-    return user_function, (args, value)
 
 
 def _unilateral(pen, nx, ny, vx, vy, stiffness, damping, friction, v_reg):
@@ -152,7 +131,10 @@ class SymbolicContactPoint:
         self.object = mbs.AddObject(eii.ObjectConnectorCartesianSpringDamper(
             markerNumbers=[m_soil, bucket_marker],
             visualization=eii.VObjectConnectorCartesianSpringDamper(show=False)))
-        user_function, keep = _record(mbs, self._spring_force, self.object)
+        user_function, keep = record_user_function(
+            mbs, self._spring_force, self.object, "springForceUserFunction",
+            [(name, 3) for name in ("displacement", "velocity", "stiffness", "damping",
+                                    "offset")], "StdVector3D")
         self._keep = (user_function, keep)
         mbs.SetObjectParameter(self.object, "springForceUserFunction", user_function)
         self._mbs = mbs

@@ -28,6 +28,8 @@ from __future__ import annotations
 
 import exudyn as exu
 
+from models.symbolic import record_user_function
+
 esym = exu.symbolic
 
 _JOINT_VARIABLES = ("q_r", "dq_r", "ddq_r", "e_n", "int_n", "kp", "ki", "kd", "k1", "k2",
@@ -65,20 +67,9 @@ class ImplicitJointControl:
 
     def build(self, mbs, tree: int) -> None:
         """Set the law as the kinematic tree's force user function."""
-        was = esym.GetRecording()
-        esym.SetRecording(True)
-        try:
-            args = dict(mbs=mbs, t=esym.Real("t", 0.0), itemNumber=esym.Real("itemNumber", 0),
-                        q=esym.Vector("q", [0.0] * 3), q_t=esym.Vector("q_t", [0.0] * 3))
-            value = esym.Vector(self._torques(**args))
-        finally:
-            esym.SetRecording(was)
-        recorded = {"functionName": "joint_torques", "argList": list(args.values()),
-                    "argTypeList": ["MainSystem", "Real", "Index", "StdVector", "StdVector"],
-                    "returnValue": value, "returnType": "StdVector"}
-        user_function = esym.UserFunction()
-        user_function.SetUserFunctionFromDict(mbs, recorded, "forceUserFunction", tree, "None")
-        self._keep = (user_function, args, value)      # must live as long as the system
+        user_function, recorded = record_user_function(
+            mbs, self._torques, tree, "forceUserFunction", [("q", 3), ("q_t", 3)], "StdVector")
+        self._keep = (user_function, recorded)        # must live as long as the system
         mbs.SetObjectParameter(tree, "forceUserFunction", user_function)
 
     def set_state(self, t_n: float, law: dict, ref) -> None:
