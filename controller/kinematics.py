@@ -65,6 +65,25 @@ def tip_jacobian(q, params: ExcavatorParameters = _DEFAULT) -> np.ndarray:
     return np.column_stack([j1 + j2 + j3, j2 + j3, j3])
 
 
+def tip_motion(q: np.ndarray, dq: np.ndarray, params: ExcavatorParameters = _DEFAULT):
+    """:func:`forward`'s tip and ``tip_jacobian(q) @ dq`` for many samples at once: joint
+    angles q (n, 3) rad and rates dq (n, 3) rad/s -> tip positions (n, 2) m and velocities
+    (n, 2) m/s."""
+    a1, a2, a3 = params.lengths
+    t1 = q[:, 0]
+    t2 = q[:, 0] + q[:, 1] - math.pi
+    t3 = q[:, 0] + q[:, 1] + q[:, 2] - 2 * math.pi
+    c1, s1, c2, s2, c3, s3 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2), np.cos(t3), np.sin(t3)
+    tip = np.column_stack([params.pivot[0] + a1 * c1 + a2 * c2 + a3 * c3,
+                           params.pivot[1] + a1 * s1 + a2 * s2 + a3 * s3])
+    w1 = dq[:, 0]
+    w2 = dq[:, 0] + dq[:, 1]
+    w3 = dq[:, 0] + dq[:, 1] + dq[:, 2]
+    velocity = np.column_stack([-(a1 * s1 * w1 + a2 * s2 * w2 + a3 * s3 * w3),
+                                a1 * c1 * w1 + a2 * c2 * w2 + a3 * c3 * w3])
+    return tip, velocity
+
+
 def check_limits(q, params: ExcavatorParameters = _DEFAULT, tol: float = 0.0) -> None:
     """Raise KinematicsError naming the first joint outside its Eq. 7 limit (Table 6 convention)."""
     for name, v, lo, hi in zip(JOINT_NAMES, q, params.q_min, params.q_max):

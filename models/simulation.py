@@ -18,7 +18,9 @@ the same t_n and does not advance them again).  The torque is then applied in on
 The soil contact, which is stiff, is never held: it acts inside the Newton iteration
 (fem_soil coupling).
 
-This module and models/excavator.py are where Exudyn's API is used.
+This module, models/excavator.py, models/implicit_control.py and models/symbolic.py are where
+Exudyn's API is used on the links' side (fem_soil/coupling.py and fem_soil/symbolic_contact.py
+on the soil's).
 """
 from __future__ import annotations
 
@@ -32,7 +34,7 @@ from typing import Any, Callable, Protocol
 import exudyn as exu
 import numpy as np
 
-from controller.kinematics import relative_rotations
+from controller.kinematics import relative_rotations, tip_motion
 from models import io
 from models.excavator import JOINT_NAMES, ExcavatorModel
 from models.parameters import ParameterError, ParameterSet, param
@@ -144,25 +146,6 @@ class Result:
         io.write_csv(out / "timeseries.csv", self.columns())
         io.write_json(out / "summary.json", self.summary)
         return out
-
-
-def tip_motion(q: np.ndarray, dq: np.ndarray, params) -> tuple[np.ndarray, np.ndarray]:
-    """Bucket tip positions (n, 2) m and velocities (n, 2) m/s for joint angles q (n, 3) rad and
-    rates dq (n, 3) rad/s (Table 6 convention): controller.kinematics.forward and
-    tip_jacobian @ dq, vectorised over the samples."""
-    a1, a2, a3 = params.lengths
-    t1 = q[:, 0]
-    t2 = q[:, 0] + q[:, 1] - math.pi
-    t3 = q[:, 0] + q[:, 1] + q[:, 2] - 2 * math.pi
-    c1, s1, c2, s2, c3, s3 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2), np.cos(t3), np.sin(t3)
-    tip = np.column_stack([params.pivot[0] + a1 * c1 + a2 * c2 + a3 * c3,
-                           params.pivot[1] + a1 * s1 + a2 * s2 + a3 * s3])
-    w1 = dq[:, 0]
-    w2 = dq[:, 0] + dq[:, 1]
-    w3 = dq[:, 0] + dq[:, 1] + dq[:, 2]
-    velocity = np.column_stack([-(a1 * s1 * w1 + a2 * s2 * w2 + a3 * s3 * w3),
-                                a1 * c1 * w1 + a2 * c2 * w2 + a3 * c3 * w3])
-    return tip, velocity
 
 
 class _Log:

@@ -122,11 +122,10 @@ def test_vectorised_patch_interpolation_equals_per_point(shared_cache):
 
 def test_vectorised_tip_motion_equals_kinematics():
     # The Simulation's log computes tip position and velocity for all samples after the run
-    # (models.simulation.tip_motion); per sample they must be forward(q) and
-    # tip_jacobian(q) @ dq (controller.kinematics), to round-off (1e-12 m, m/s).
-    from controller.kinematics import forward, tip_jacobian
+    # (controller.kinematics.tip_motion); per sample they must be forward(q) and
+    # tip_jacobian(q) @ dq, to round-off (1e-12 m, m/s).
+    from controller.kinematics import forward, tip_jacobian, tip_motion
     from models.parameters import ExcavatorParameters
-    from models.simulation import tip_motion
     rng = np.random.default_rng(11)
     params = ExcavatorParameters()
     q = rng.uniform([-0.5, 0.5, 0.5], [1.2, 2.8, 2.8], size=(500, 3))
