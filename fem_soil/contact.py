@@ -102,54 +102,5 @@ def unilateral(penetration: float, normal: np.ndarray, velocity: np.ndarray, sti
     return force, d_r, d_v
 
 
-# --------------------------------------------------------------------------------------------
-# The same two laws in scalar arithmetic (floats and tuples, no numpy): the coupling calls
-# them several times per Newton iteration, where numpy's per-call overhead on 2-vectors cost
-# more than the arithmetic (issue 7 profile).  tests/test_fem_soil.py checks them against the
-# numpy versions above, which stay the readable reference.
-
-def cutting_edge_scalar(dx, dy, k00, k01, k10, k11, f_max, vx, vy, damping):
-    """:func:`cutting_edge` for the total trial deformation (dx, dy) = delta_n + dr (m).
-
-    Returns (fx, fy, dF/dr as (a00, a01, a10, a11), dF/dv as 4-tuple, slipping).
-    """
-    if f_max <= 0.0:
-        return 0.0, 0.0, ZERO4, ZERO4, False
-    fx = -(k00 * dx + k01 * dy) - damping * vx
-    fy = -(k10 * dx + k11 * dy) - damping * vy
-    norm = math.hypot(fx, fy)
-    if norm <= f_max:
-        return fx, fy, (-k00, -k01, -k10, -k11), (-damping, 0.0, 0.0, -damping), False
-    nx, ny = fx / norm, fy / norm
-    scale = f_max / norm
-    p00, p01, p11 = scale * (1.0 - nx * nx), -scale * nx * ny, scale * (1.0 - ny * ny)
-    d_r = (-(p00 * k00 + p01 * k10), -(p00 * k01 + p01 * k11),
-           -(p01 * k00 + p11 * k10), -(p01 * k01 + p11 * k11))
-    d_v = (-damping * p00, -damping * p01, -damping * p01, -damping * p11)
-    return scale * fx, scale * fy, d_r, d_v, True
-
-
-def unilateral_scalar(penetration, nx, ny, vx, vy, stiffness, damping, friction, v_reg):
-    """:func:`unilateral` with normal (nx, ny) and velocity (vx, vy) as floats.
-
-    Returns (fx, fy, dF/dr as 4-tuple, dF/dv as 4-tuple), row-major 2x2.
-    """
-    if penetration <= 0.0:
-        return 0.0, 0.0, ZERO4, ZERO4
-    vn = nx * vx + ny * vy
-    fn = stiffness * penetration - damping * vn
-    if fn <= 0.0:
-        return 0.0, 0.0, ZERO4, ZERO4
-    tx, ty = -ny, nx
-    sat = math.tanh((tx * vx + ty * vy) / v_reg)
-    ft = -friction * fn * sat
-    # dfn/dr = -stiffness n, dfn/dv = -damping n; F = fn n + ft t, ft = -mu sat fn
-    ax, ay = nx - friction * sat * tx, ny - friction * sat * ty   # dF/dfn
-    dsat = friction * fn * (1.0 - sat * sat) / v_reg
-    d_r = (-stiffness * ax * nx, -stiffness * ax * ny, -stiffness * ay * nx, -stiffness * ay * ny)
-    d_v = (-damping * ax * nx - dsat * tx * tx, -damping * ax * ny - dsat * tx * ty,
-           -damping * ay * nx - dsat * ty * tx, -damping * ay * ny - dsat * ty * ty)
-    return fn * nx + ft * tx, fn * ny + ft * ty, d_r, d_v
-
-
-ZERO4 = (0.0, 0.0, 0.0, 0.0)
+# The compiled forms of both laws that run inside Newton are fem_soil.kernels'
+# cutting_edge_law and unilateral_law (tests/test_optimised_paths.py checks them against these).

@@ -51,7 +51,7 @@ import exudyn as exu
 import exudyn.itemInterface as eii
 import numpy as np
 
-from fem_soil import contact
+from fem_soil import contact, kernels
 
 REACTION_MODELS = ("combined", "fee", "elastic")
 # where the contact law runs inside Newton: "python" (default: the force and analytic-Jacobian
@@ -88,13 +88,6 @@ class ContactSettings:
     bucket_mass: float = 9.08            # kg, Table 1 (the mass on the contact spring)
 
 
-def _inverse2(C: np.ndarray) -> np.ndarray:
-    """Inverse of a 2x2 matrix in closed form (np.linalg.inv costs ~15 us a call)."""
-    a, b, c, d = C[0, 0], C[0, 1], C[1, 0], C[1, 1]
-    det = a * d - b * c
-    return np.array([[d, -b], [-c, a]]) / det
-
-
 class SoilCoupling:
     """The soil side of a Simulation: reduced FE body, cut surface, rock, reaction model."""
 
@@ -125,9 +118,8 @@ class SoilCoupling:
         self.displaced_volume = 0.0
         self._failure = None
         self._frozen = None
-        self._memo = None
         self._last = None
-        self._delta = [np.zeros(2)] * 3
+        self._delta = np.zeros((3, 2))     # m: elastic soil deformation at each point
         self._v_filtered = np.zeros(2)
         self._t_last = None
         self.modal_history = []          # (t, eta) of every accepted step, for VTK export
@@ -149,6 +141,19 @@ class SoilCoupling:
             self._rock_center = tuple(float(c) for c in self.rock.center)
             self._rock_radius = float(self.rock.radius)
         self._node_links = handles.node
+        # the compiled kernel's constant inputs and output buffers (fem_soil.kernels)
+        self._geometry = np.array([self._pivot_x, self._pivot_y, *p.lengths[:2],
+                                   *[c for xy in self._local_xy for c in xy]], dtype=float)
+        self._rock_data = np.zeros(4) if self.rock is None else np.array(
+            [1.0, *self._rock_center, self._rock_radius])
+        s = self.settings
+        self._constants = np.array([1.0 if self.reaction == "elastic" else 0.0,
+                                    s.elastic_damping, s.soil_friction, s.friction_v_reg,
+                                    s.rock_friction])
+        self._gen = np.zeros(3 + n)
+        self._jacobian = np.zeros((3 + n, 3 + n))
+        self._forces, self._soil_forces, self._relative = (np.zeros((3, 2)) for _ in range(3))
+        self._slipping = np.zeros(3)
         self.modal_node = mbs.AddNode(eii.NodeGenericODE2(
             referenceCoordinates=[0.0] * n, initialCoordinates=[0.0] * n,
             initialCoordinates_t=[0.0] * n, numberOfODE2Coordinates=n))
@@ -206,113 +211,44 @@ class SoilCoupling:
         return out
 
     # ------------------------------------------------------------------ force laws
-    def _kinematics(self, phi):
-        """Per contact point (x, y, (dx/dphi_1..3), (dy/dphi_1..3)) as floats and tuples."""
-        a1, a2, _ = self._lengths
-        b1 = float(phi[0])
-        b2 = b1 + float(phi[1])
-        b3 = b2 + float(phi[2])
-        c1, s1, c2, s2, c3, s3 = (math.cos(b1), math.sin(b1), math.cos(b2), math.sin(b2),
-                                  math.cos(b3), math.sin(b3))
-        ox = self._pivot_x + a1 * c1 + a2 * c2
-        oy = self._pivot_y + a1 * s1 + a2 * s2
-        d1x, d1y, d2x, d2y = -a1 * s1, a1 * c1, -a2 * s2, a2 * c2
-        out = []
-        for lx, ly in self._local_xy:
-            d3x, d3y = -lx * s3 - ly * c3, lx * c3 - ly * s3
-            out.append((ox + lx * c3 - ly * s3, oy + lx * s3 + ly * c3,
-                        (d1x + d2x + d3x, d2x + d3x, d3x), (d1y + d2y + d3y, d2y + d3y, d3y)))
-        return out
-
     def _evaluate(self, q, q_t, want_jacobian=False, want_info=True):
-        """Forces on the bucket's contact points, generalized forces, optional Jacobian.
+        """Forces on the bucket's contact points, generalized forces, optional Jacobians.
 
-        Scalar arithmetic per point (fem_soil.contact's *_scalar laws) and one matrix product
-        each for the soil displacements and the modal forces: this runs several times per
-        Newton iteration.  Same results as :meth:`_evaluate_reference` to round-off.
+        The compiled kernel (fem_soil.kernels.contact_evaluate); returns (gen, info, jac_r,
+        jac_v) like :meth:`_evaluate_reference`, which it is tested against: gen = G^T F
+        (3 + n), info the per-point forces, relative positions and slip flags, and with
+        ``want_jacobian`` G^T dF/dr G and G^T dF/dv G.
         """
-        fz = self._frozen
-        pts = fz["points"]
-        shapes = fz["shapes"]                               # (6, n): Phi of the 3 points
-        u = (shapes @ q[3:]).tolist()
-        ut = (shapes @ q_t[3:]).tolist()
-        w0, w1, w2 = float(q_t[0]), float(q_t[1]), float(q_t[2])
-        s = self.settings
-        elastic = self.reaction == "elastic"
-        forces = [0.0] * 6
-        g0 = g1 = g2 = 0.0
-        blocks = []
-        info = dict(forces=[], soil_forces=[], r=[], slipping=[], rock_pen=0.0) \
-            if want_info else None
-        for k, (px, py, jx, jy) in enumerate(self._kinematics(q)):
-            ax, ay, K4, f_max, damping, f_dir, surface_y, k_normal = fz["fast"][k]
-            rx, ry = px - u[2 * k], py - u[2 * k + 1]       # point relative to the soil
-            vx = jx[0] * w0 + jx[1] * w1 + jx[2] * w2 - ut[2 * k]
-            vy = jy[0] * w0 + jy[1] * w1 + jy[2] * w2 - ut[2 * k + 1]
-            if elastic:
-                fx, fy, kr, kv = contact.unilateral_scalar(
-                    surface_y - ry, 0.0, 1.0, vx, vy, k_normal, s.elastic_damping,
-                    s.soil_friction, s.friction_v_reg)
-                slipping = False
-            else:
-                fx, fy, kr, kv, slipping = contact.cutting_edge_scalar(
-                    rx - ax, ry - ay, K4[0], K4[1], K4[2], K4[3], f_max, vx, vy, damping)
-                if f_dir is not None and fx * f_dir[0] + fy * f_dir[1] < 0.0:
-                    fx = fy = 0.0                           # the soil cannot pull
-                    kr = kv = contact.ZERO4
-                    slipping = False
-            soil_fx, soil_fy = fx, fy
-            if k == 0 and self.rock is not None:
-                cx, cy = self._rock_center
-                ex, ey = rx - cx, ry - cy
-                dist = math.hypot(ex, ey)
-                pen = self._rock_radius - dist
-                if pen > 0.0:
-                    nx, ny = (ex / dist, ey / dist) if dist > 0.0 else (0.0, 1.0)
-                    if info is not None:
-                        info["rock_pen"] = pen
-                    gx, gy, gr, gv = contact.unilateral_scalar(
-                        pen, nx, ny, vx, vy, pts[0]["k_rock"], pts[0]["c_rock"],
-                        s.rock_friction, s.friction_v_reg)
-                    fx, fy = fx + gx, fy + gy
-                    kr = tuple(a + b for a, b in zip(kr, gr))
-                    kv = tuple(a + b for a, b in zip(kv, gv))
-            forces[2 * k], forces[2 * k + 1] = fx, fy
-            g0 += jx[0] * fx + jy[0] * fy
-            g1 += jx[1] * fx + jy[1] * fy
-            g2 += jx[2] * fx + jy[2] * fy
-            blocks.append((jx, jy, kr, kv))
-            if info is not None:             # (x, y) tuples: numpy reads them as (2,)
-                info["forces"].append((fx, fy))
-                info["soil_forces"].append((soil_fx, soil_fy))
-                info["r"].append((rx, ry))
-                info["slipping"].append(slipping)
-        gen = np.empty(self._size)
-        gen[0], gen[1], gen[2] = g0, g1, g2
-        gen[3:] = -(np.asarray(forces) @ shapes)
-        self._blocks = blocks
+        q, q_t = np.asarray(q, dtype=float), np.asarray(q_t, dtype=float)
         jac_r = jac_v = None
         if want_jacobian:
-            jac_r, jac_v = self._assemble_jacobian(blocks, shapes)
-        return gen, info, jac_r, jac_v
+            jac_r = -self._run_kernel(q, q_t, 1.0, 0.0, True).copy()
+            jac_v = -self._run_kernel(q, q_t, 0.0, 1.0, True).copy()
+        rock_pen = self._run_kernel(q, q_t, 0.0, 0.0, False)
+        info = self._info(rock_pen) if want_info else None
+        return self._gen.copy(), info, jac_r, jac_v
 
-    def _assemble_jacobian(self, blocks, shapes):
-        """G^T dF/dr G and G^T dF/dv G with G = [J_k, -Phi_k] stacked over the points."""
-        G = np.zeros((6, self._size))
-        A_r = np.zeros((6, 6))
-        A_v = np.zeros((6, 6))
-        for k, (jx, jy, kr, kv) in enumerate(blocks):
-            G[2 * k, :3] = jx
-            G[2 * k + 1, :3] = jy
-            A_r[2 * k:2 * k + 2, 2 * k:2 * k + 2] = ((kr[0], kr[1]), (kr[2], kr[3]))
-            A_v[2 * k:2 * k + 2, 2 * k:2 * k + 2] = ((kv[0], kv[1]), (kv[2], kv[3]))
-        G[:, 3:] = -shapes
-        return G.T @ A_r @ G, G.T @ A_v @ G
+    def _run_kernel(self, q, q_t, factor_r, factor_v, want_jacobian):
+        """One call of the compiled contact law on the frozen data; returns the Jacobian
+        buffer (with ``want_jacobian``) or the rock penetration (m)."""
+        pen = kernels.contact_evaluate(
+            q, q_t, self._geometry, self._frozen["array"], self._frozen["shapes"],
+            self._rock_data, self._constants, factor_r, factor_v, want_jacobian, self._gen,
+            self._forces, self._soil_forces, self._relative, self._slipping, self._jacobian)
+        return self._jacobian if want_jacobian else pen
+
+    def _info(self, rock_pen):
+        """The kernel's last per-point outputs as the dict that :meth:`_accept` reads."""
+        return dict(forces=[tuple(f) for f in self._forces.tolist()],
+                    soil_forces=[tuple(f) for f in self._soil_forces.tolist()],
+                    r=[tuple(r) for r in self._relative.tolist()],
+                    slipping=[bool(s) for s in self._slipping],
+                    rock_pen=float(rock_pen))
 
     def _evaluate_reference(self, q, q_t, want_jacobian=False):
         """:meth:`_evaluate` written plainly with the numpy laws of fem_soil.contact: the
-        straightforward reference the scalar version is tested against (test_fem_soil)."""
-        fz = self._frozen
+        straightforward reference the compiled kernel is tested against
+        (tests/test_optimised_paths.py)."""
         phi, eta = q[:3], q[3:]
         dphi, deta = q_t[:3], q_t[3:]
         gen = np.zeros(self._size)
@@ -320,7 +256,7 @@ class SoilCoupling:
         jac_v = np.zeros((self._size, self._size)) if want_jacobian else None
         info = dict(forces=[], soil_forces=[], r=[], slipping=[], rock_pen=0.0)
         for k, (pos, jac) in enumerate(self._points(phi)):
-            pt = fz["points"][k]
+            pt = self._frozen_point(k)
             shape = pt["phi"]
             r = pos - shape @ eta                  # point relative to the soil material
             v = jac @ dphi - shape @ deta
@@ -337,6 +273,18 @@ class SoilCoupling:
                 jac_r += g.T @ k_r @ g
                 jac_v += g.T @ k_v @ g
         return gen, info, jac_r, jac_v
+
+    def _frozen_point(self, k):
+        """Point k's frozen data as named numpy values (for the reference evaluation)."""
+        fz = self._frozen
+        row = dict(zip(kernels.FROZEN_FIELDS, fz["array"][k]))
+        f_dir = np.array([row["fdir_x"], row["fdir_y"]]) if row["has_fdir"] else None
+        return dict(phi=fz["shapes"][2 * k:2 * k + 2], delta=fz["deltas"][k],
+                    r=fz["relative"][k], K=np.array([[row["k00"], row["k01"]],
+                                                     [row["k10"], row["k11"]]]),
+                    f_max=row["f_max"], damping=row["damping"], f_dir=f_dir,
+                    surface_y=row["surface_y"], k_normal=row["k_normal"],
+                    k_rock=row["k_rock"], c_rock=row["c_rock"])
 
     def _point_law(self, k, pt, r, v, info):
         s = self.settings
@@ -364,33 +312,17 @@ class SoilCoupling:
                 k_v = k_v + kv_r
         return force, k_r, k_v, slipping, soil_force
 
-    def _evaluate_at(self, q, q_t, want_jacobian):
-        """:meth:`_evaluate` remembered for the last state: Exudyn asks for the residual and
-        the Jacobian at the same state at a step's start, and the step's acceptance
-        (pre_step) reads the contact at the state of the last residual; each is then
-        evaluated once.  The frozen data cannot change in between (they change only in
-        pre_step, which clears the memory)."""
-        last = self._memo
-        if last is not None and np.array_equal(q, last[0]) and np.array_equal(q_t, last[1]):
-            gen, info, jac_r, jac_v = last[2]
-            if want_jacobian and jac_r is None:
-                jac_r, jac_v = self._assemble_jacobian(last[3], self._frozen["shapes"])
-                self._memo = (last[0], last[1], (gen, info, jac_r, jac_v), last[3])
-            return gen, info, jac_r, jac_v
-        out = self._evaluate(q, q_t, want_jacobian=want_jacobian)
-        self._memo = (q.copy(), q_t.copy(), out, self._blocks)
-        return out
-
     def _force_uf(self, mbs, t, item, q, q_t):
         if self._frozen is None:
             return np.zeros(self._size)
-        return self._evaluate_at(np.asarray(q), np.asarray(q_t), False)[0]
+        self._run_kernel(np.asarray(q), np.asarray(q_t), 0.0, 0.0, False)
+        return self._gen                          # Exudyn copies it
 
     def _jacobian_uf(self, mbs, t, item, q, q_t, f_ode2, f_ode2_t):
         if self._frozen is None:
             return np.zeros((self._size, self._size))
-        _, _, jac_r, jac_v = self._evaluate_at(np.asarray(q), np.asarray(q_t), True)
-        return -(f_ode2 * jac_r + f_ode2_t * jac_v)
+        return self._run_kernel(np.asarray(q), np.asarray(q_t), float(f_ode2),
+                                float(f_ode2_t), True)
 
     # ------------------------------------------------------------------ per-step update
     def _state(self):
@@ -406,9 +338,8 @@ class SoilCoupling:
         """Accept the last step (elastic states, failed soil) and freeze data for the next."""
         q, q_t = self._state()
         if self._frozen is not None:
-            self._accept(self._evaluate_at(q, q_t, False)[1])
-            self._accepted_f_max = sum(p["f_max"] for p in self._frozen["points"])
-        self._memo = None                     # the frozen data change below
+            self._accept(self._info(self._run_kernel(q, q_t, 0.0, 0.0, False)))
+            self._accepted_f_max = sum(self._frozen["f_max"])
         dt = 0.0 if self._t_last is None else t - self._t_last
         self._t_last = t
         self.modal_history.append((t, q[3:].copy()))
@@ -423,84 +354,74 @@ class SoilCoupling:
                              f"(bound {1e3 * self.settings.max_rock_penetration:.0f} mm)")
         if self.reaction == "elastic":
             return
-        for k, pt in enumerate(self._frozen["points"]):
-            soil_force = info["soil_forces"][k]
-            if pt["f_max"] <= 0.0 or not np.any(soil_force):
-                self._delta[k] = np.zeros(2)
-                continue
+        fz = self._frozen
+        delta = np.zeros((3, 2))
+        for k in range(3):
+            fx, fy = info["soil_forces"][k]
+            if fz["f_max"][k] <= 0.0 or (fx == 0.0 and fy == 0.0):
+                continue                                 # unloaded: no elastic deformation
+            r_n, r = fz["relative"][k], info["r"][k]
             if info["slipping"][k]:
                 # plastic: the elastic deformation is the one that carries the yield force
-                self._delta[k] = -(pt["C"] @ soil_force)
-                volume = self.surface.cut(pt["r"], info["r"][k])
+                delta[k] = -(fz["compliance"][k] @ (fx, fy))
+                volume = self.surface.cut(r_n, np.asarray(r))
                 if k == 0:
                     self.removed_volume += volume
                     self.collected_volume = min(self.capacity, self.collected_volume + volume)
                 else:
                     self.displaced_volume += volume
             else:
-                self._delta[k] = pt["delta"] + info["r"][k] - pt["r"]
+                delta[k] = fz["deltas"][k] + (r[0] - r_n[0], r[1] - r_n[1])
+        self._delta = delta
 
     def _freeze(self, q, q_t, dt=0.0):
-        phi, eta = q[:3], q[3:]
+        """Freeze the next step's contact data at the accepted state (q, q_t) (see the module
+        docstring): the compiled part (fem_soil.kernels.freeze_points), then what needs the
+        cut surface: depth of cut, resistance f_max and the elastic model's surface."""
         s = self.settings
-        kin = self._kinematics(phi)
-        shapes, residuals = self.reduced.shapes_and_residuals([p[0] for p in kin],
-                                                              [p[1] for p in kin])  # (6, n)
-        u = (shapes @ eta).tolist()
-        ut = (shapes @ q_t[3:]).tolist()
-        w0, w1, w2 = float(q_t[0]), float(q_t[1]), float(q_t[2])
-        rs = [(px - u[2 * k], py - u[2 * k + 1]) for k, (px, py, _, _) in enumerate(kin)]
+        n = self.n_modes
+        kin = np.empty((3, 8))
+        kernels.contact_points(q[0], q[1], q[2], self._geometry, kin)
+        shapes, residuals = np.empty((6, n)), np.empty((3, 2, 2))
+        self.reduced.shapes_and_residuals_into(kin[:, 0].copy(), kin[:, 1].copy(), shapes,
+                                               residuals)
+        array = np.zeros((3, kernels.FROZEN_COLUMNS))
+        relative, displacement, v = np.empty((3, 2)), np.empty((3, 2)), np.empty(2)
+        compliance = np.empty((3, 2, 2))
+        deltas = self._delta if self._frozen is not None else np.zeros((3, 2))
+        kernels.freeze_points(kin, shapes, residuals, q_t, q[3:], q_t[3:], deltas,
+                              1.0 / s.penalty, self.reaction == "fee",
+                              s.contact_damping_ratio, s.bucket_mass, array, relative,
+                              displacement, v, compliance)
         # the intact surface either side of every point, read at once (depth_of_cut)
         la = s.cut_lookahead
-        heights = self.surface.height(np.array([[rx - la, rx, rx + la] for rx, _ in rs]))
-        soft = 1.0 / s.penalty
-        points = []
-        for k, (px, py, jx, jy) in enumerate(kin):
-            shape, residual = shapes[2 * k:2 * k + 2], residuals[k]
-            # only the residual flexibility goes in series: the modal part of the soil's
-            # compliance is already there through eta, which -Phi^T F deforms
-            C = np.eye(2) * soft if self.reaction == "fee" else np.eye(2) * soft + residual
-            K = _inverse2(C)
-            k00, k01, k10, k11 = float(K[0, 0]), float(K[0, 1]), float(K[1, 0]), float(K[1, 1])
-            rx, ry = rs[k]
-            r = np.array([rx, ry])
-            depth = max(0.0, float(heights[k].max()) - ry)            # = depth_of_cut(r)
-            f_max = 0.0
-            if k == 0:
-                v = np.array([jx[0] * w0 + jx[1] * w1 + jx[2] * w2 - ut[0],
-                              jy[0] * w0 + jy[1] * w1 + jy[2] * w2 - ut[1]])
-                a = min(1.0, dt / s.direction_time)
-                self._v_filtered = self._v_filtered + a * (v - self._v_filtered)
-            if self.reaction != "elastic" and depth > 0.0:
-                if k == 0 and self.cutting_force is not None:
-                    f_max = float(self.cutting_force(r, self._v_filtered, phi, depth, dt))
-                elif k >= 1 and self.bearing_pressure is not None:
-                    f_max = float(self.bearing_pressure(depth)) * self.width * s.heel_breadth
-            delta = self._delta[k] if self._frozen is not None else np.zeros(2)
-            dx, dy = float(delta[0]), float(delta[1])
-            fx, fy = -(k00 * dx + k01 * dy), -(k10 * dx + k11 * dy)     # -K delta
-            norm = math.hypot(fx, fy)
-            surface_y = float(self.surface.initial_height) if self.reaction == "elastic" \
-                else float(heights[k][1])                            # height(r[0])
-            # contact damping: half of critical for the bucket's mass on the contact spring,
-            # so the stick phase does not ring against the sampled controller
-            damping = s.contact_damping_ratio * 2.0 * math.sqrt(k11 * s.bucket_mass)
-            points.append(dict(phi=shape, K=K, C=C, r=r, depth=depth, f_max=f_max, delta=delta,
-                               anchor=(rx - dx, ry - dy), K4=(k00, k01, k10, k11),
-                               damping=damping,
-                               f_dir=(fx / norm, fy / norm) if norm > 0 else None,
-                               surface_y=surface_y, k_normal=k11,
-                               k_rock=self.rock.stiffness if self.rock is not None else 0.0,
-                               c_rock=self.rock.damping if self.rock is not None else 0.0,
-                               u=np.array([u[2 * k], u[2 * k + 1]])))
-        # the scalars the force evaluation reads, per point, in one tuple (no dict lookups
-        # inside Newton)
-        fast = [(p["anchor"][0], p["anchor"][1], p["K4"], p["f_max"], p["damping"], p["f_dir"],
-                 p["surface_y"], p["k_normal"]) for p in points]
-        self._frozen = dict(points=points, shapes=shapes, fast=fast)
+        heights = self.surface.height(relative[:, :1] + np.array([-la, 0.0, la]))
+        depth = np.maximum(0.0, heights.max(axis=1) - relative[:, 1])
+        a = min(1.0, dt / s.direction_time)
+        self._v_filtered = self._v_filtered + a * (v - self._v_filtered)
+        f_max = [0.0, 0.0, 0.0]
+        if self.reaction != "elastic":
+            if depth[0] > 0.0 and self.cutting_force is not None:
+                f_max[0] = float(self.cutting_force(relative[0], self._v_filtered, q[:3],
+                                                    float(depth[0]), dt))
+            if self.bearing_pressure is not None:
+                for k in (1, 2):
+                    if depth[k] > 0.0:
+                        f_max[k] = float(self.bearing_pressure(float(depth[k]))) \
+                            * self.width * s.heel_breadth
+        col = kernels.COLUMN
+        array[:, col["f_max"]] = f_max
+        array[:, col["surface_y"]] = self.surface.initial_height \
+            if self.reaction == "elastic" else heights[:, 1]         # height(r[0])
+        if self.rock is not None:
+            array[0, col["k_rock"]], array[0, col["c_rock"]] = (self.rock.stiffness,
+                                                               self.rock.damping)
+        self._frozen = dict(array=array, shapes=shapes, relative=relative, deltas=deltas,
+                            compliance=compliance, displacement=displacement, depth=depth,
+                            f_max=f_max)
         if self._compiled is not None:
-            for point, pt in zip(self._compiled, points):
-                point.set_frozen(pt)
+            for k, point in enumerate(self._compiled):
+                point.set_frozen(array[k], shapes[2 * k:2 * k + 2])
 
     def depth_of_cut(self, point) -> float:
         """Depth of a point below the intact surface within the look-ahead on both sides (m)."""
@@ -518,17 +439,24 @@ class SoilCoupling:
     def tip_force(self) -> np.ndarray:
         """Resultant force (N) of soil and rock on the bucket (edge, outer surface, rock) at the
         last accepted state: the paper's bucket-soil reaction force."""
-        return np.zeros(2) if self._last is None else np.sum(self._last["forces"], axis=0)
+        if self._last is None:
+            return np.zeros(2)
+        (fx0, fy0), (fx1, fy1), (fx2, fy2) = self._last["forces"]
+        return np.array([fx0 + fx1 + fx2, fy0 + fy1 + fy2])
 
     def extra_series(self) -> dict:
-        pts = (self._frozen or {}).get("points")
-        last = self._last or {}
-        heel = np.sum(last["forces"][1:], axis=0) if last else np.zeros(2)
-        return dict(depth_of_cut=float(pts[0]["depth"]) if pts else 0.0,
-                    cutting_resistance=float(pts[0]["f_max"]) if pts else 0.0,
-                    heel_force=float(math.hypot(heel[0], heel[1])),   # outer surface
-                    rock_penetration=float(last.get("rock_pen", 0.0)),
-                    soil_displacement_y=float(pts[0]["u"][1]) if pts else 0.0,
+        fz = self._frozen
+        last = self._last
+        if last:
+            (_, _), (fx1, fy1), (fx2, fy2) = last["forces"]
+            heel = math.hypot(fx1 + fx2, fy1 + fy2)             # outer surface
+        else:
+            heel = 0.0
+        return dict(depth_of_cut=float(fz["depth"][0]) if fz else 0.0,
+                    cutting_resistance=float(fz["f_max"][0]) if fz else 0.0,
+                    heel_force=heel,
+                    rock_penetration=last["rock_pen"] if last else 0.0,
+                    soil_displacement_y=float(fz["displacement"][0, 1]) if fz else 0.0,
                     collected_volume=float(self.collected_volume))
 
     def failure(self):

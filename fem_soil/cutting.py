@@ -55,6 +55,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from models.parameters import SoilMaterial
 
@@ -82,6 +83,11 @@ _BETA_LEVELS = 6     # refinement levels (final spacing in s ~ 1/128 * (2/16)^6 
 
 
 def _check_rake(rake_angle) -> np.ndarray:
+    if isinstance(rake_angle, float):          # the coupling's per-call path: no numpy
+        if not 0.0 < rake_angle < math.pi:
+            raise ValueError(f"rake_angle = {rake_angle!r} rad: allowed in (0, pi) (the angle "
+                             f"of the blade to the horizontal behind its tip)")
+        return rake_angle
     a = np.asarray(rake_angle, dtype=float)
     if not np.all(np.isfinite(a)) or np.any(a <= 0.0) or np.any(a >= math.pi):
         raise ValueError(f"rake_angle = {rake_angle!r} rad: allowed in (0, pi) (the angle of "
@@ -110,6 +116,8 @@ def fee_factors(rake_angle, beta, phi, delta):
     beta so that the function can be evaluated on grids.
     """
     a = _check_rake(rake_angle)
+    if all(isinstance(x, float) for x in (a, beta, phi, delta)):
+        return _fee_factors_scalar(a, beta, phi, delta)
     b = np.asarray(beta, dtype=float)
     ph = np.asarray(phi, dtype=float)
     de = np.asarray(delta, dtype=float)
@@ -124,6 +132,14 @@ def fee_factors(rake_angle, beta, phi, delta):
     if n_gamma.ndim == 0:
         return float(n_gamma), float(n_c), float(n_a), float(n_q)
     return n_gamma, n_c, n_a, n_q
+
+
+def _fee_factors_scalar(a: float, b: float, ph: float, de: float):
+    """:func:`fee_factors` for floats (math instead of numpy: the coupling's FEE path)."""
+    cot_a, cot_b, cot_bp = 1.0 / math.tan(a), 1.0 / math.tan(b), 1.0 / math.tan(b + ph)
+    d = math.cos(a + de) + math.sin(a + de) * cot_bp
+    return ((cot_a + cot_b) / (2.0 * d), (1.0 + cot_b * cot_bp) / d,
+            (1.0 - cot_a * cot_bp) / d, (cot_a + cot_b) / d)
 
 
 def _beta_max(rake_angle: float, phi: float, delta: float) -> float:
@@ -175,17 +191,47 @@ def critical_failure_angle(rake_angle: float, phi: float, delta: float, gamma_d2
         return float(res.x)
     if method != "grid":
         raise ValueError(f"method = {method!r}: allowed 'grid' or 'scipy'")
-    s = (np.arange(_BETA_GRID) + 0.5) / _BETA_GRID
-    f = _passive(bmax * s * s, alpha, phi, delta, weights)
-    i = int(np.argmin(f))
-    best, step = s[i], 1.0 / _BETA_GRID
-    for _ in range(_BETA_LEVELS):
+    return float(_critical_beta_grid(alpha, phi, delta, float(gamma_d2), float(c_d),
+                                     float(ca_d), float(q_d), bmax, _BETA_GRID, _BETA_LEVELS,
+                                     _BETA_REFINE))
+
+
+@njit(cache=True)
+def _passive_at(beta, alpha, phi, delta, wg, wc, wa, wq):
+    """:func:`_passive` for one beta (compiled)."""
+    cot_a = 1.0 / math.tan(alpha)
+    cot_b = 1.0 / math.tan(beta)
+    cot_bp = 1.0 / math.tan(beta + phi)
+    d = math.cos(alpha + delta) + math.sin(alpha + delta) * cot_bp
+    wedge = cot_a + cot_b
+    return (0.5 * wg * wedge + wc * (1.0 + cot_b * cot_bp) + wa * (1.0 - cot_a * cot_bp)
+            + wq * wedge) / d
+
+
+@njit(cache=True)
+def _critical_beta_grid(alpha, phi, delta, wg, wc, wa, wq, bmax, n_grid, n_levels, n_refine):
+    """The grid search of :func:`critical_failure_angle` (compiled: the coupling evaluates the
+    FEE every 10 ms of cutting, and the numpy version cost ~60 us a call).  A grid in
+    s = sqrt(beta / beta_max) with ``n_grid`` points, refined ``n_levels`` times with
+    ``n_refine`` points around the best one; returns beta (rad)."""
+    best, f_best = 0.0, np.inf
+    for i in range(n_grid):
+        s = (i + 0.5) / n_grid
+        f = _passive_at(bmax * s * s, alpha, phi, delta, wg, wc, wa, wq)
+        if f < f_best:                    # first minimum, as np.argmin
+            best, f_best = s, f
+    step = 1.0 / n_grid
+    for _ in range(n_levels):
         lo, hi = max(best - step, 1e-12), min(best + step, 1.0 - 1e-12)
-        s = np.linspace(lo, hi, _BETA_REFINE)
-        f = _passive(bmax * s * s, alpha, phi, delta, weights)
-        best = s[int(np.argmin(f))]
-        step = (hi - lo) / (_BETA_REFINE - 1)
-    return float(bmax * best * best)
+        f_best = np.inf
+        grid_step = (hi - lo) / (n_refine - 1)
+        for i in range(n_refine):
+            s = hi if i == n_refine - 1 else lo + i * grid_step      # as np.linspace
+            f = _passive_at(bmax * s * s, alpha, phi, delta, wg, wc, wa, wq)
+            if f < f_best:
+                best, f_best = s, f
+        step = grid_step
+    return bmax * best * best
 
 
 # --------------------------------------------------------------------------------------------

@@ -41,6 +41,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
+from fem_soil import kernels
+
 # Defaults -----------------------------------------------------------------------------------
 # 10 modes: the fastest coupled design in the notes (RTF ~100); with the residual spring the
 # static compliance is exact for any n, more modes only add dynamic content above ~25 Hz.
@@ -401,7 +403,8 @@ class ReducedSoil:
         # (j0, i0) .. (j0+1, i0+1); its corners in the order of hat_weights).  Precomputed so
         # that interpolate() is a few small matmuls (~7 us), cheap enough for a PreStep.
         self._xs, self._ys = [float(v) for v in self.xs_patch], [float(v) for v in self.ys_patch]
-        self._xs_array, self._ys_array = np.array(self._xs), np.array(self._ys)
+        self._xs_array, self._ys_array = (np.array(self._xs, dtype=float),
+                                          np.array(self._ys, dtype=float))
         cx, cy = max(nx - 1, 1), max(ny - 1, 1)
         i0 = np.arange(cx)
         j0 = np.arange(cy)
@@ -411,11 +414,13 @@ class ReducedSoil:
                             (j1[:, None] * nx + i0), (j1[:, None] * nx + i1)], axis=-1)
         corners = corners.reshape(cx * cy, 4)                            # (cells, 4)
         self._ncx = cx
-        self._phi_cells = self.Phi_patch.reshape(P, 2 * n)[corners]      # (cells, 4, 2n)
+        self._phi_cells = np.ascontiguousarray(                          # (cells, 4, 2n)
+            self.Phi_patch.reshape(P, 2 * n)[corners], dtype=float)
         Rf, Cf = self.R.reshape(P, 2, P, 2), self.C_full.reshape(P, 2, P, 2)
         a, b = corners[:, :, None], corners[:, None, :]
         # (cells, 4, 4, 2, 2) -> (cells, 4, 2*4*2) laid out [k, (c, l, d)] for w @ block
-        self._R_cells = Rf[a, :, b, :].transpose(0, 1, 3, 2, 4).reshape(-1, 4, 16)
+        self._R_cells = np.ascontiguousarray(
+            Rf[a, :, b, :].transpose(0, 1, 3, 2, 4).reshape(-1, 4, 16), dtype=float)
         self._C_cells = Cf[a, :, b, :].transpose(0, 1, 3, 2, 4).reshape(-1, 4, 16)
 
     # ---- modal data ------------------------------------------------------------------------
@@ -499,6 +504,14 @@ class ReducedSoil:
         phi = np.einsum("pk,pkm->pm", w, self._phi_cells[cells]).reshape(2 * len(xs), -1)
         blocks = np.einsum("pk,pkm->pm", w, self._R_cells[cells]).reshape(-1, 2, 4, 2)
         return phi, np.einsum("piaj,pa->pij", blocks, w)
+
+    def shapes_and_residuals_into(self, xs: np.ndarray, ys: np.ndarray, shapes: np.ndarray,
+                                  residuals: np.ndarray) -> None:
+        """:meth:`shapes_and_residuals` written into preallocated ``shapes`` (2m, n) and
+        ``residuals`` (m, 2, 2), compiled (fem_soil.kernels.patch_interpolation): the
+        coupling's per-step call.  xs, ys (m,) must be finite (the caller's check)."""
+        kernels.patch_interpolation(self._xs_array, self._ys_array, self._ncx,
+                                    self._phi_cells, self._R_cells, xs, ys, shapes, residuals)
 
     def modal_force(self, x: float, y: float, F2) -> np.ndarray:
         """Generalised modal force phi^T F2 (n,), N kg^-1/2, of an in-plane force F2 = (Fx, Fy)

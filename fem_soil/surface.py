@@ -22,6 +22,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 __all__ = ["CutSurface", "BucketFill", "DEFAULT_GROUND_Y"]
 
@@ -120,28 +121,9 @@ class CutSurface:
         segment that crosses no node (shorter than dx in x, e.g. a vertical plunge) removes
         nothing; :meth:`depth_below` still sees the edge below the surface.
         """
-        x0, y0 = float(p_prev[0]), float(p_prev[1])
-        x1, y1 = float(p_now[0]), float(p_now[1])
-        if x1 < x0:
-            x0, y0, x1, y1 = x1, y1, x0, y0
-        i0 = int(np.searchsorted(self.x, x0, side="left"))
-        i1 = int(np.searchsorted(self.x, x1, side="right"))
-        if i1 <= i0:
-            return 0.0
-        xs = self.x[i0:i1]
-        if x1 > x0:
-            yp = y0 + (y1 - y0) * (xs - x0) / (x1 - x0)
-        else:                                   # vertical segment exactly on a node
-            yp = np.full(xs.shape, min(y0, y1))
-        old = self.h[i0:i1]
-        drop = np.maximum(old - yp, 0.0)
-        if not np.any(drop > 0.0):
-            return 0.0
-        self.h[i0:i1] = old - drop
-        # area between old and new profile: trapezoid of the drop, which is zero at the
-        # neighbouring (untouched) nodes i0 - 1 and i1
-        area = self.dx * (drop.sum() - 0.5 * (drop[0] * (i0 == 0) + drop[-1] * (i1 == self.h.size)))
-        return self.width * float(area)
+        area = _cut_profile(self.x, self.h, self.dx, float(p_prev[0]), float(p_prev[1]),
+                            float(p_now[0]), float(p_now[1]))
+        return self.width * area
 
     def cut_path(self, points) -> float:
         """Cut along a polyline of edge positions (N, 2); returns the total removed volume."""
@@ -244,3 +226,34 @@ class BucketFill:
         """Empty the bucket (dumping step 6 of Section 3.1); returns the loose volume dumped."""
         v, self.volume = self.volume, 0.0
         return v
+
+
+@njit(cache=True)
+def _cut_profile(x, h, dx, x0, y0, x1, y1):
+    """:meth:`CutSurface.cut` on the node heights ``h`` (changed in place) of the grid ``x``
+    with spacing dx (m), compiled (the coupling cuts ~1.5 times a step).  Returns the removed
+    cross-section area (m^2)."""
+    if x1 < x0:
+        x0, y0, x1, y1 = x1, y1, x0, y0
+    i0 = np.searchsorted(x, x0, side="left")
+    i1 = np.searchsorted(x, x1, side="right")
+    if i1 <= i0:
+        return 0.0
+    total = 0.0
+    first = last = 0.0
+    for i in range(i0, i1):
+        if x1 > x0:
+            yp = y0 + (y1 - y0) * (x[i] - x0) / (x1 - x0)
+        else:                                   # vertical segment exactly on a node
+            yp = min(y0, y1)
+        drop = max(h[i] - yp, 0.0)
+        h[i] -= drop
+        total += drop
+        if i == i0:
+            first = drop
+        last = drop
+    if total == 0.0:
+        return 0.0
+    # area between old and new profile: trapezoid of the drop, which is zero at the
+    # neighbouring (untouched) nodes i0 - 1 and i1
+    return dx * (total - 0.5 * (first * (i0 == 0) + last * (i1 == h.size)))

@@ -40,6 +40,7 @@ import exudyn as exu
 import exudyn.itemInterface as eii
 import numpy as np
 
+from fem_soil import kernels
 from models.symbolic import record_user_function
 
 esym = exu.symbolic
@@ -140,17 +141,12 @@ class SymbolicContactPoint:
         self._mbs = mbs
         return self.object
 
-    def set_frozen(self, pt: dict) -> None:
-        """Push one step's frozen data (the coupling's point dict) into the C++ law."""
+    def set_frozen(self, row, shape) -> None:
+        """Push one step's frozen data into the C++ law: ``row`` the point's row of the
+        coupling's frozen array (columns fem_soil.kernels.FROZEN_FIELDS), ``shape`` its
+        modal shape Phi_k (2 x n)."""
         v = self.var
-        anchor = pt["r"] - pt["delta"]
-        K = pt["K"]
-        f_dir = pt["f_dir"] if pt["f_dir"] is not None else (0.0, 0.0)
-        for name, value in (("anchor_x", anchor[0]), ("anchor_y", anchor[1]),
-                            ("k00", K[0, 0]), ("k01", K[0, 1]), ("k10", K[1, 0]),
-                            ("k11", K[1, 1]), ("f_max", pt["f_max"]),
-                            ("damping", pt["damping"]), ("fdir_x", f_dir[0]),
-                            ("fdir_y", f_dir[1]), ("surface_y", pt["surface_y"]),
-                            ("k_normal", pt["k_normal"])):
-            v[name].SetValue(float(value))
-        self._mbs.SetObjectParameter(self.constraint, "scalingMarker1", pt["phi"])
+        for name, value in zip(kernels.FROZEN_FIELDS, row):
+            if name in v:
+                v[name].SetValue(float(value))
+        self._mbs.SetObjectParameter(self.constraint, "scalingMarker1", shape)

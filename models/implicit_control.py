@@ -27,6 +27,7 @@ One of the few modules that speak Exudyn's API.
 from __future__ import annotations
 
 import exudyn as exu
+import numpy as np
 
 from models.symbolic import record_user_function
 
@@ -46,6 +47,10 @@ class ImplicitJointControl:
         self.var = [{name: esym.Real(f"j{j}_{name}", 0.0) for name in _JOINT_VARIABLES}
                     for j in range(3)]
         self._keep = None
+        self._constants_set = False
+        # the variables set every step, in the order of set_state's values
+        self._per_step = [[v[name] for name in ("q_r", "dq_r", "ddq_r", "e_n", "int_n", "kp",
+                                                "ki", "kd")] for v in self.var]
 
     def _torques(self, mbs, t, itemNumber, q, q_t):
         tau = esym.max(t - self.t_n, 0.0)
@@ -76,14 +81,18 @@ class ImplicitJointControl:
         """Freeze the law's state at the accepted time t_n (s): ``law`` from the controller's
         ``implicit_law()``, ``ref`` = (q_r, dq_r, ddq_r) at t_n."""
         self.t_n.SetValue(float(t_n))
-        q_r, dq_r, ddq_r = ref
-        limit = law["torque_limit"]
-        for j, v in enumerate(self.var):
-            for name, value in (("q_r", q_r[j]), ("dq_r", dq_r[j]), ("ddq_r", ddq_r[j]),
-                                ("e_n", law["e"][j]), ("int_n", law["int_e"][j]),
-                                ("kp", law["kp"][j]), ("ki", law["ki"][j]),
-                                ("kd", law["kd"][j]), ("k1", law["k1"][j]),
-                                ("k2", law["k2"][j]), ("fuzzy_gain", law["fuzzy_gain"][j]),
-                                ("s_range", law["s_range"][j]),
-                                ("limit", 0.0 if limit is None else limit[j])):
-                v[name].SetValue(float(value))
+        if not self._constants_set:
+            # the sliding surface (k1, k2), the fuzzy layer and the torque limit are constants
+            # of both controllers (only kp, ki, kd adapt): set once a run, not every step
+            limit = law["torque_limit"]
+            for name, values in (("k1", law["k1"]), ("k2", law["k2"]),
+                                 ("fuzzy_gain", law["fuzzy_gain"]), ("s_range", law["s_range"]),
+                                 ("limit", (0.0, 0.0, 0.0) if limit is None else limit)):
+                for j, v in enumerate(self.var):
+                    v[name].SetValue(float(values[j]))
+            self._constants_set = True
+        values = [np.asarray(x, dtype=float).tolist()
+                  for x in (*ref, law["e"], law["int_e"], law["kp"], law["ki"], law["kd"])]
+        for j, variables in enumerate(self._per_step):
+            for variable, value in zip(variables, values):
+                variable.SetValue(value[j])

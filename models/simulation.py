@@ -270,6 +270,18 @@ class Simulation:
         coords = exu.OutputVariableType.Coordinates
         coords_t = exu.OutputVariableType.Coordinates_t
         report_every = max(1, n_steps // 100)
+        # The reference at the nominal step times, evaluated at once (evaluate_many: ~20 us a
+        # step of per-call numpy overhead saved); a retried (shortened) step or a re-planned
+        # reference falls back to evaluate().
+        table = self.reference.evaluate_many(np.arange(n_steps + 1) * h) \
+            if hasattr(self.reference, "evaluate_many") else None
+
+        def reference_at(ref_obj, t_n):
+            k = int(round(t_n / h))
+            if table is not None and ref_obj is self.reference and k <= n_steps \
+                    and abs(t_n - k * h) <= 1e-9 * h:
+                return table[0][k], table[1][k], table[2][k]
+            return ref_obj.evaluate(t_n)
 
         def sample(t_n):
             q = np.asarray(mbs.GetNodeOutput(node, coords)) + offsets
@@ -312,7 +324,7 @@ class Simulation:
             if self.supervisor is not None:
                 state["ref"] = self.supervisor.update(t_n, q, dq, force, state["ref"])
             ref_obj = state["ref"]
-            ref = ref_obj.evaluate(t_n)
+            ref = reference_at(ref_obj, t_n)
             if state["t_last"] >= 0.0:
                 self.controller.advance(t_n, q, dq, ref, t_n - state["t_last"])
             tau = np.asarray(self.controller.torque(t_n, q, dq, ref), dtype=float)

@@ -174,16 +174,16 @@ def build_soil(scenario: Scenario, config: RunConfig, params: ExcavatorParameter
     floor_local = floor_local / np.linalg.norm(floor_local)
 
     def cutting_resistance(edge, velocity, phi, depth, dt):
+        last["since"] += dt
+        if last["since"] < FEE_INTERVAL - 1e-9:
+            return last["value"]
+        last["since"] = 0.0
         beta3 = phi[0] + phi[1] + phi[2]
         c3, s3 = math.cos(beta3), math.sin(beta3)
         blade = np.array([c3 * floor_local[0] - s3 * floor_local[1],
                           s3 * floor_local[0] + c3 * floor_local[1]])
         speed = math.hypot(velocity[0], velocity[1])
         direction = velocity / speed if speed > 1e-6 else -blade
-        last["since"] += dt
-        if last["since"] < FEE_INTERVAL - 1e-9:
-            return last["value"]
-        last["since"] = 0.0
         force = cutting.cutting_force_vector(direction, blade, depth, params.bucket_width,
                                              material, gravity=params.gravity)
         last["value"] = math.hypot(force[0], force[1])

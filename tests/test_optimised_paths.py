@@ -1,7 +1,9 @@
 """Optimised paths against the straightforward ones (issue 7).
 
-1. The scalar contact laws (fem_soil.contact.*_scalar) and the coupling's scalar force /
-   Jacobian evaluation against the numpy laws and SoilCoupling._evaluate_reference.
+1. The compiled kernels (fem_soil.kernels: contact laws, the coupling's force / Jacobian
+   evaluation, its per-step frozen data and patch interpolation; the cut surface's profile
+   update; the FEE failure-angle search) against the numpy laws, SoilCoupling's
+   _evaluate_reference and the per-point numpy functions.
 2. The contact law in C++ (Exudyn symbolic user functions) against the default Python path.
 
 On 2.: 
@@ -23,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fem_soil import contact
+from fem_soil import contact, kernels
 from fem_soil.coupling import SoilCoupling
 from models.scenario import paper_scenario
 from models.simulation import SolverSettings
@@ -32,7 +34,7 @@ from studies.run import RunConfig, run_scenario
 COARSE_MESH = (("h_fine", 0.1), ("h_coarse", 0.3))
 
 
-def test_scalar_laws_equal_numpy_laws():
+def test_compiled_laws_equal_numpy_laws():
     # Random stiff states across stick, slip, separation and no soil (f_max = 0), and penalty
     # contacts in and out of compression; the two forms do the same arithmetic in another
     # order, so they agree to round-off: 1e-12 of the force / stiffness scale.
@@ -45,8 +47,9 @@ def test_scalar_laws_equal_numpy_laws():
         f_max = abs(rng.normal()) * 2e3 if i % 5 else 0.0
         c = abs(rng.normal()) * 1e3
         F, kr, kv, slip = contact.cutting_edge(d, dr, K, f_max, v, c)
-        fx, fy, kr2, kv2, slip2 = contact.cutting_edge_scalar(
+        fx, fy, *kr2, slip2 = kernels.cutting_edge_law(
             d[0] + dr[0], d[1] + dr[1], K[0, 0], K[0, 1], K[1, 0], K[1, 1], f_max, v[0], v[1], c)
+        kr2, kv2 = kr2[:4], kr2[4:]
         assert slip == slip2
         slips += slip
         assert np.abs(F - (fx, fy)).max() <= 1e-12 * max(1.0, np.abs(F).max())
@@ -55,20 +58,59 @@ def test_scalar_laws_equal_numpy_laws():
         pen, n = rng.normal() * 1e-3, rng.normal(size=2)
         n /= np.linalg.norm(n)
         F, kr, kv = contact.unilateral(pen, n, v, 1e8, 2e3, 0.5, 2e-3)
-        fx, fy, kr2, kv2 = contact.unilateral_scalar(pen, n[0], n[1], v[0], v[1], 1e8, 2e3, 0.5,
-                                                     2e-3)
+        fx, fy, *kr2 = kernels.unilateral_law(pen, n[0], n[1], v[0], v[1], 1e8, 2e3, 0.5, 2e-3)
+        kr2, kv2 = kr2[:4], kr2[4:]
         assert np.abs(F - (fx, fy)).max() <= 1e-12 * max(1.0, np.abs(F).max())
         assert np.abs(kr - np.reshape(kr2, (2, 2))).max() <= 1e-12 * 1e8
         assert np.abs(kv - np.reshape(kv2, (2, 2))).max() <= 1e-12 * max(1.0, np.abs(kv).max())
     assert 100 < slips < 2400          # both branches were exercised
 
 
+def _frozen_reference(coupling, q):
+    """The per-step frozen data of SoilCoupling._freeze computed plainly from the public
+    per-point functions (numpy kinematics, ReducedSoil.shape_and_residual, np.linalg.inv,
+    depth_of_cut), for the accepted state q = (phi, eta)."""
+    s = coupling.settings
+    fz = coupling._frozen
+    out = []
+    for k, (pos, _) in enumerate(coupling._points(q[:3])):
+        shape, residual = coupling.reduced.shape_and_residual(*pos)
+        C = np.eye(2) / s.penalty + (0.0 if coupling.reaction == "fee" else residual)
+        K = np.linalg.inv(C)
+        r = pos - shape @ q[3:]
+        delta = fz["deltas"][k]
+        stored = -K @ delta
+        out.append(dict(shape=shape, C=C, K=K, r=r, anchor=r - delta,
+                        damping=s.contact_damping_ratio * 2 * np.sqrt(K[1, 1] * s.bucket_mass),
+                        f_dir=stored / np.linalg.norm(stored) if np.any(stored) else np.zeros(2),
+                        depth=coupling.depth_of_cut(r)))
+    return out
+
+
+def _check_frozen(coupling, q):
+    fz = coupling._frozen
+    col = kernels.COLUMN
+    for k, ref in enumerate(_frozen_reference(coupling, q)):
+        row = fz["array"][k]
+        for got, want in ((fz["shapes"][2 * k:2 * k + 2], ref["shape"]),
+                          (fz["compliance"][k], ref["C"]),
+                          (row[col["k00"]:col["k11"] + 1], ref["K"].ravel()),
+                          (fz["relative"][k], ref["r"]),
+                          (row[[col["anchor_x"], col["anchor_y"]]], ref["anchor"]),
+                          (row[col["damping"]], ref["damping"]),
+                          (row[[col["fdir_x"], col["fdir_y"]]], ref["f_dir"]),
+                          (fz["depth"][k], ref["depth"])):
+            assert np.abs(np.asarray(got) - want).max() <= 1e-10 * max(np.abs(want).max(), 1e-9)
+
+
 @pytest.mark.parametrize("number, soil_model", [(5, "combined"), (3, "elastic"), (3, "fee")])
-def test_scalar_evaluation_equals_reference(shared_cache, monkeypatch, number, soil_model):
+def test_compiled_evaluation_equals_reference(shared_cache, monkeypatch, number, soil_model):
     # During a real dig (rock in scenario 5; the elastic and rigid-plastic models in 3), at
     # every 20th accepted step and at perturbed states around it: generalized force, both
-    # Jacobians and the contact forces of the scalar evaluation against the numpy reference,
-    # 1e-10 of their scale (measured 2.4e-12).
+    # Jacobians and the contact forces of the compiled evaluation against the numpy reference,
+    # 1e-10 of their scale (measured 2.4e-12); and the step's frozen data against their
+    # straightforward numpy form (_frozen_reference below), 1e-10 relative per quantity (the
+    # same arithmetic in another order; a wrong column, sign or compliance is O(1)).
     rng = np.random.default_rng(3)
     checked = {"n": 0, "rock": 0}
     original = SoilCoupling.pre_step
@@ -78,6 +120,7 @@ def test_scalar_evaluation_equals_reference(shared_cache, monkeypatch, number, s
         if self._frozen is None or rng.random() > 0.05:
             return
         q0, qt0 = self._state()
+        _check_frozen(self, q0)
         scale = np.r_[[1e-3] * 3, [1e-4] * (q0.size - 3)]
         for _ in range(2):
             x, xt = q0 + rng.normal(size=q0.size) * scale, qt0 + rng.normal(size=q0.size) * 0.05
@@ -114,10 +157,29 @@ def test_vectorised_patch_interpolation_equals_per_point(shared_cache):
     xs = np.r_[rng.uniform(spec.x_min - 0.2, spec.x_max + 0.2, 40), reduced.xs_patch[:3]]
     ys = np.r_[rng.uniform(-1.2, 0.1, 40), reduced.ys_patch[:3]]
     phi, residual = reduced.shapes_and_residuals(xs, ys)
+    phi_c, residual_c = np.empty_like(phi), np.empty_like(residual)
+    reduced.shapes_and_residuals_into(xs, ys, phi_c, residual_c)        # compiled
+    assert np.abs(phi_c - phi).max() <= 1e-12 * np.abs(phi).max()
+    assert np.abs(residual_c - residual).max() <= 1e-12 * np.abs(residual).max()
     for k, (x, y) in enumerate(zip(xs, ys)):
         phi_k, residual_k = reduced.shape_and_residual(x, y)
         assert np.abs(phi[2 * k:2 * k + 2] - phi_k).max() <= 1e-12 * np.abs(phi_k).max()
         assert np.abs(residual[k] - residual_k).max() <= 1e-12 * np.abs(residual_k).max()
+
+
+def test_tabulated_reference_equals_evaluate():
+    # The Simulation reads the reference at the nominal step times from one evaluate_many
+    # call; at those times it must be evaluate(t) itself for every segment and the holds
+    # before and after (the same polynomial arithmetic on arrays: 1e-12 rad, rad/s, rad/s^2).
+    from studies.run import build_trajectory
+    from models.parameters import ExcavatorParameters
+    for number in (1, 3, 5):
+        trajectory = build_trajectory(paper_scenario(number), ExcavatorParameters())
+        ts = np.arange(int(round((trajectory.t_end + 0.5) / 4e-3)) + 1) * 4e-3
+        table = trajectory.evaluate_many(ts)
+        for k, t in enumerate(ts):
+            for got, want in zip((table[0][k], table[1][k], table[2][k]), trajectory.evaluate(t)):
+                assert np.abs(got - want).max() <= 1e-12
 
 
 def test_vectorised_tip_motion_equals_kinematics():

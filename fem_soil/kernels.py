@@ -1,0 +1,310 @@
+"""Compiled (numba) kernels of the bucket-soil contact that run inside Newton (issue 7).
+
+Exudyn calls the coupling's force and Jacobian user functions 3-4 times a step, and calling a
+Python user function costs Exudyn itself well under 1 us (benchmarks/bench_performance.py,
+``limits``): the time went into the law's Python arithmetic (~110 us a step at h = 4 ms).  The
+same arithmetic compiled with numba (LLVM, ``cache=True``: compiled once per machine, kept in
+``__pycache__``) costs a few microseconds.  What is computed is fem_soil.contact's laws at the
+coupling's three bucket points; SoilCoupling._evaluate_reference is the same thing written
+with the numpy laws, and tests/test_optimised_paths.py checks one against the other.
+
+Data layout (all float64, filled by fem_soil.coupling once per step):
+
+``geometry`` (10,)
+    pivot x, y; boom and arm lengths a1, a2; the three points (edge, mid outer surface, heel)
+    in the bucket frame, x, y each (m).
+``frozen`` (3, FROZEN_COLUMNS)
+    per point the step's frozen data, columns named in FROZEN_FIELDS (SI units).
+``shapes`` (6, n)
+    patch mode shapes Phi of the three points (rows x, y of point 0, 1, 2), kg^-1/2.
+``rock`` (4,)
+    has-rock flag, centre x, y and radius (m).
+``constants`` (5,)
+    elastic-model flag, elastic damping (N s/m), soil friction (-), friction regularisation
+    speed (m/s), rock friction (-).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+FROZEN_FIELDS = ("anchor_x", "anchor_y",        # m: r at which the elastic soil force is 0
+                 "k00", "k01", "k10", "k11",    # N/m: contact stiffness K
+                 "f_max",                       # N: soil resistance (0: no soil)
+                 "damping",                     # N s/m: contact damping (edge law)
+                 "fdir_x", "fdir_y", "has_fdir",  # direction of the stored elastic force
+                 "surface_y", "k_normal",       # m, N/m: elastic model's surface, stiffness
+                 "k_rock", "c_rock")            # N/m, N s/m: rock penalty (edge only)
+FROZEN_COLUMNS = len(FROZEN_FIELDS)
+COLUMN = {name: i for i, name in enumerate(FROZEN_FIELDS)}
+
+
+@njit(cache=True)
+def cutting_edge_law(dx, dy, k00, k01, k10, k11, f_max, vx, vy, damping):
+    """fem_soil.contact.cutting_edge for the trial deformation (dx, dy) = delta_n + dr (m).
+
+    Returns (fx, fy, dF/dr row-major a00, a01, a10, a11, dF/dv b00, b01, b10, b11,
+    slipping) in N, N/m, N s/m.
+    """
+    if f_max <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False
+    fx = -(k00 * dx + k01 * dy) - damping * vx
+    fy = -(k10 * dx + k11 * dy) - damping * vy
+    norm = math.hypot(fx, fy)
+    if norm <= f_max:
+        return fx, fy, -k00, -k01, -k10, -k11, -damping, 0.0, 0.0, -damping, False
+    nx, ny = fx / norm, fy / norm
+    scale = f_max / norm
+    # consistent tangent of F = f_max n(f_trial): f_max/|f| (I - n n^T) d f_trial
+    p00, p01, p11 = scale * (1.0 - nx * nx), -scale * nx * ny, scale * (1.0 - ny * ny)
+    return (scale * fx, scale * fy,
+            -(p00 * k00 + p01 * k10), -(p00 * k01 + p01 * k11),
+            -(p01 * k00 + p11 * k10), -(p01 * k01 + p11 * k11),
+            -damping * p00, -damping * p01, -damping * p01, -damping * p11, True)
+
+
+@njit(cache=True)
+def unilateral_law(penetration, nx, ny, vx, vy, stiffness, damping, friction, v_reg):
+    """fem_soil.contact.unilateral with normal (nx, ny) and velocity (vx, vy).
+
+    Returns (fx, fy, dF/dr a00, a01, a10, a11, dF/dv b00, b01, b10, b11), row-major.
+    """
+    if penetration <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    vn = nx * vx + ny * vy
+    fn = stiffness * penetration - damping * vn
+    if fn <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    tx, ty = -ny, nx
+    sat = math.tanh((tx * vx + ty * vy) / v_reg)
+    ft = -friction * fn * sat
+    # dfn/dr = -stiffness n, dfn/dv = -damping n; F = fn n + ft t, ft = -mu sat fn
+    ax, ay = nx - friction * sat * tx, ny - friction * sat * ty      # dF/dfn
+    dsat = friction * fn * (1.0 - sat * sat) / v_reg
+    return (fn * nx + ft * tx, fn * ny + ft * ty,
+            -stiffness * ax * nx, -stiffness * ax * ny, -stiffness * ay * nx,
+            -stiffness * ay * ny,
+            -damping * ax * nx - dsat * tx * tx, -damping * ax * ny - dsat * tx * ty,
+            -damping * ay * nx - dsat * ty * tx, -damping * ay * ny - dsat * ty * ty)
+
+
+@njit(cache=True)
+def contact_points(phi0, phi1, phi2, geometry, out):
+    """Positions and joint Jacobians of the three bucket points for relative joint rotations
+    phi (rad): out (3, 8) = x, y, dx/dphi_1..3, dy/dphi_1..3 (m, m/rad)."""
+    a1, a2 = geometry[2], geometry[3]
+    b1 = phi0
+    b2 = b1 + phi1
+    b3 = b2 + phi2
+    c1, s1, c2, s2 = math.cos(b1), math.sin(b1), math.cos(b2), math.sin(b2)
+    c3, s3 = math.cos(b3), math.sin(b3)
+    ox = geometry[0] + a1 * c1 + a2 * c2
+    oy = geometry[1] + a1 * s1 + a2 * s2
+    d1x, d1y, d2x, d2y = -a1 * s1, a1 * c1, -a2 * s2, a2 * c2
+    for k in range(3):
+        lx, ly = geometry[4 + 2 * k], geometry[5 + 2 * k]
+        d3x, d3y = -lx * s3 - ly * c3, lx * c3 - ly * s3
+        out[k, 0] = ox + lx * c3 - ly * s3
+        out[k, 1] = oy + lx * s3 + ly * c3
+        out[k, 2] = d1x + d2x + d3x
+        out[k, 3] = d2x + d3x
+        out[k, 4] = d3x
+        out[k, 5] = d1y + d2y + d3y
+        out[k, 6] = d2y + d3y
+        out[k, 7] = d3y
+
+
+@njit(cache=True)
+def contact_evaluate(q, q_t, geometry, frozen, shapes, rock, constants, factor_r, factor_v,
+                     want_jacobian, gen, forces, soil_forces, relative, slipping, jacobian):
+    """The coupling's contact at state (q, q_t) = (phi, eta), (dphi, deta).
+
+    Writes the generalized forces G^T F on joints and modes into ``gen`` (3 + n); per point
+    the force on the bucket (``forces``, soil + rock), the soil's part (``soil_forces``), the
+    point relative to the soil material (``relative``, m) and the slip flag (``slipping``,
+    1.0/0.0); with ``want_jacobian`` the solver's Jacobian
+    -(factor_r G^T dF/dr G + factor_v G^T dF/dv G) into ``jacobian``.  Returns the rock
+    penetration (m, 0 without contact).
+    """
+    n = shapes.shape[1]
+    size = 3 + n
+    kin = np.empty((3, 8))
+    contact_points(q[0], q[1], q[2], geometry, kin)
+    elastic = constants[0] > 0.5
+    for i in range(size):
+        gen[i] = 0.0
+    if want_jacobian:
+        for i in range(size):
+            for j in range(size):
+                jacobian[i, j] = 0.0
+    rock_pen = 0.0
+    g = np.empty((2, size))
+    for k in range(3):
+        ux = uy = utx = uty = 0.0
+        for m in range(n):
+            ux += shapes[2 * k, m] * q[3 + m]
+            uy += shapes[2 * k + 1, m] * q[3 + m]
+            utx += shapes[2 * k, m] * q_t[3 + m]
+            uty += shapes[2 * k + 1, m] * q_t[3 + m]
+        rx, ry = kin[k, 0] - ux, kin[k, 1] - uy          # point relative to the soil
+        vx = kin[k, 2] * q_t[0] + kin[k, 3] * q_t[1] + kin[k, 4] * q_t[2] - utx
+        vy = kin[k, 5] * q_t[0] + kin[k, 6] * q_t[1] + kin[k, 7] * q_t[2] - uty
+        fz = frozen[k]
+        slip = False
+        if elastic:
+            fx, fy, a00, a01, a10, a11, b00, b01, b10, b11 = unilateral_law(
+                fz[11] - ry, 0.0, 1.0, vx, vy, fz[12], constants[1], constants[2],
+                constants[3])
+        else:
+            fx, fy, a00, a01, a10, a11, b00, b01, b10, b11, slip = cutting_edge_law(
+                rx - fz[0], ry - fz[1], fz[2], fz[3], fz[4], fz[5], fz[6], vx, vy, fz[7])
+            if fz[10] > 0.5 and fx * fz[8] + fy * fz[9] < 0.0:      # the soil cannot pull
+                fx = fy = a00 = a01 = a10 = a11 = b00 = b01 = b10 = b11 = 0.0
+                slip = False
+        soil_forces[k, 0], soil_forces[k, 1] = fx, fy
+        if k == 0 and rock[0] > 0.5:
+            ex, ey = rx - rock[1], ry - rock[2]
+            dist = math.hypot(ex, ey)
+            pen = rock[3] - dist
+            if pen > 0.0:
+                if dist > 0.0:
+                    nx, ny = ex / dist, ey / dist
+                else:
+                    nx, ny = 0.0, 1.0
+                rock_pen = pen
+                gx, gy, c00, c01, c10, c11, e00, e01, e10, e11 = unilateral_law(
+                    pen, nx, ny, vx, vy, fz[13], fz[14], constants[4], constants[3])
+                fx, fy = fx + gx, fy + gy
+                a00, a01, a10, a11 = a00 + c00, a01 + c01, a10 + c10, a11 + c11
+                b00, b01, b10, b11 = b00 + e00, b01 + e01, b10 + e10, b11 + e11
+        forces[k, 0], forces[k, 1] = fx, fy
+        relative[k, 0], relative[k, 1] = rx, ry
+        slipping[k] = 1.0 if slip else 0.0
+        for j in range(3):
+            gen[j] += kin[k, 2 + j] * fx + kin[k, 5 + j] * fy
+        for m in range(n):
+            gen[3 + m] -= shapes[2 * k, m] * fx + shapes[2 * k + 1, m] * fy
+        if want_jacobian:
+            # G_k = [J_k, -Phi_k] (2 x size); the block B = factor_r dF/dr + factor_v dF/dv
+            for j in range(3):
+                g[0, j], g[1, j] = kin[k, 2 + j], kin[k, 5 + j]
+            for m in range(n):
+                g[0, 3 + m], g[1, 3 + m] = -shapes[2 * k, m], -shapes[2 * k + 1, m]
+            p00 = factor_r * a00 + factor_v * b00
+            p01 = factor_r * a01 + factor_v * b01
+            p10 = factor_r * a10 + factor_v * b10
+            p11 = factor_r * a11 + factor_v * b11
+            if p00 == 0.0 and p01 == 0.0 and p10 == 0.0 and p11 == 0.0:
+                continue
+            for j in range(size):
+                bg0 = p00 * g[0, j] + p01 * g[1, j]          # (B G_k)[:, j]
+                bg1 = p10 * g[0, j] + p11 * g[1, j]
+                for i in range(size):
+                    jacobian[i, j] -= g[0, i] * bg0 + g[1, i] * bg1
+    return rock_pen
+
+
+@njit(cache=True)
+def _axis_cell(axis, x):
+    """Cell index i0 and local coordinate s in [0, 1] of x on a sorted axis, clamped to its
+    ends (fem_soil.reduction._axis_hat_many for one x)."""
+    n = axis.shape[0]
+    if n == 1:
+        return 0, 0.0
+    i0 = np.searchsorted(axis, x, side="right") - 1
+    i0 = min(max(i0, 0), n - 2)
+    s = (x - axis[i0]) / (axis[i0 + 1] - axis[i0])
+    return i0, min(max(s, 0.0), 1.0)
+
+
+@njit(cache=True)
+def patch_interpolation(xs_axis, ys_axis, n_cells_x, phi_cells, residual_cells, px, py,
+                        shapes, residuals):
+    """ReducedSoil.shapes_and_residuals into preallocated arrays: for points (px, py) (m) the
+    patch mode shapes ``shapes`` (2m, n), kg^-1/2, and residual compliances ``residuals``
+    (m, 2, 2), m/N, bilinear (hat) weights w over the cell's four patches:
+    phi = sum_k w_k Phi_k and R = w^T R w."""
+    n2 = phi_cells.shape[2]
+    n = n2 // 2
+    w = np.empty(4)
+    for p in range(px.shape[0]):
+        i0, s = _axis_cell(xs_axis, px[p])
+        j0, t = _axis_cell(ys_axis, py[p])
+        w[0], w[1], w[2], w[3] = (1 - s) * (1 - t), s * (1 - t), (1 - s) * t, s * t
+        cell = j0 * n_cells_x + i0
+        for m in range(n2):
+            acc = 0.0
+            for k in range(4):
+                acc += w[k] * phi_cells[cell, k, m]
+            shapes[2 * p + m // n, m % n] = acc
+        # residual_cells[cell, k, (c, l, d)] with (c, l, d) = row, corner, column
+        for c in range(2):
+            for d in range(2):
+                acc = 0.0
+                for k in range(4):
+                    for corner in range(4):
+                        acc += w[k] * residual_cells[cell, k, c * 8 + corner * 2 + d] \
+                            * w[corner]
+                residuals[p, c, d] = acc
+
+
+@njit(cache=True)
+def freeze_points(kin, shapes, residuals, q_t, eta, eta_t, deltas, soft, rigid_plastic,
+                  damping_ratio, bucket_mass, frozen, relative, displacement, edge_velocity,
+                  compliance):
+    """The per-step frozen contact data of the three points that do not need the cut surface
+    (fem_soil.coupling.SoilCoupling._freeze).
+
+    Inputs: ``kin`` (3, 8) from :func:`contact_points`; ``shapes`` (6, n), ``residuals``
+    (3, 2, 2) from :func:`patch_interpolation`; joint rates ``q_t`` (rad/s, first three
+    entries read), modal coordinates ``eta`` and rates ``eta_t``; elastic soil deformations
+    ``deltas`` (3, 2) m; penalty compliance ``soft`` = 1/k_c (m/N); ``rigid_plastic`` (the
+    'fee' model: no residual compliance in series); contact damping ratio and bucket mass (kg).
+    Writes per point into ``frozen`` the columns anchor, K = (I soft + R)^-1, damping
+    (ratio x critical for the bucket mass on k11), the stored force's direction and k_normal;
+    the point relative to the soil (``relative``), the soil displacement under it
+    (``displacement``) and its compliance C (``compliance``); the edge's velocity relative to
+    the soil into ``edge_velocity`` (2,).
+    """
+    n = shapes.shape[1]
+    for k in range(3):
+        ux = uy = utx = uty = 0.0
+        for m in range(n):
+            ux += shapes[2 * k, m] * eta[m]
+            uy += shapes[2 * k + 1, m] * eta[m]
+            utx += shapes[2 * k, m] * eta_t[m]
+            uty += shapes[2 * k + 1, m] * eta_t[m]
+        displacement[k, 0], displacement[k, 1] = ux, uy
+        rx, ry = kin[k, 0] - ux, kin[k, 1] - uy
+        relative[k, 0], relative[k, 1] = rx, ry
+        if k == 0:
+            edge_velocity[0] = kin[0, 2] * q_t[0] + kin[0, 3] * q_t[1] + kin[0, 4] * q_t[2] - utx
+            edge_velocity[1] = kin[0, 5] * q_t[0] + kin[0, 6] * q_t[1] + kin[0, 7] * q_t[2] - uty
+        # only the residual flexibility goes in series: the modal part of the soil's
+        # compliance is already there through eta, which -Phi^T F deforms
+        c00, c01, c10, c11 = soft, 0.0, 0.0, soft
+        if not rigid_plastic:
+            c00 += residuals[k, 0, 0]
+            c01 += residuals[k, 0, 1]
+            c10 += residuals[k, 1, 0]
+            c11 += residuals[k, 1, 1]
+        compliance[k, 0, 0], compliance[k, 0, 1] = c00, c01
+        compliance[k, 1, 0], compliance[k, 1, 1] = c10, c11
+        det = c00 * c11 - c01 * c10
+        k00, k01, k10, k11 = c11 / det, -c01 / det, -c10 / det, c00 / det
+        dx, dy = deltas[k, 0], deltas[k, 1]
+        row = frozen[k]
+        row[0], row[1] = rx - dx, ry - dy                     # anchor
+        row[2], row[3], row[4], row[5] = k00, k01, k10, k11
+        # contact damping: a fraction of critical for the bucket's mass on the contact
+        # spring, so the stick phase does not ring against the controller
+        row[7] = damping_ratio * 2.0 * math.sqrt(k11 * bucket_mass)
+        fx, fy = -(k00 * dx + k01 * dy), -(k10 * dx + k11 * dy)     # -K delta
+        norm = math.hypot(fx, fy)
+        if norm > 0.0:
+            row[8], row[9], row[10] = fx / norm, fy / norm, 1.0
+        else:
+            row[8], row[9], row[10] = 0.0, 0.0, 0.0
+        row[12] = k11
