@@ -33,7 +33,7 @@ Parts (``--parts``, default all; ``--quick`` = rtf userfn modes profile):
     clay); their ratio.  The project cache is not touched.
 ``sweep``
     Throughput of ``studies.sweep.run_sweep`` on the same small study (penetration-curl,
-    sand and clay x depth 0.2 and 0.3 m, 2.5 s penetration + 2.5 s curl + 0.5 s settle =
+    sand and clay x depth 0.15, 0.2, 0.25 and 0.3 m, 2.5 s penetration + 2.5 s curl + 0.5 s settle =
     5.5 s simulated a run) with 1 and with 2 worker processes (fresh output directories, the
     FE soil cache warmed first, figures off), and the ratio.
 ``convergence``
@@ -323,6 +323,55 @@ def _bare_links(number: int, callbacks: bool, step_size: float = 1e-3):
     return time.perf_counter() - t0, n_steps
 
 
+def _modal_callbacks(number: int, user_functions: bool, step_size: float = 4e-3):
+    """What Exudyn itself charges for the coupling's Python user functions: the links (constant
+    torque) plus a 10-mode modal body on the same node as the soil coupling builds it
+    (ObjectGenericODE2 over joints + modes), with or without Python force and Jacobian user
+    functions that return zeros, at the default step.  Returns (solver wall s, n_steps,
+    force calls a step, Jacobian calls a step)."""
+    import exudyn.itemInterface as eii
+    params = ExcavatorParameters()
+    trajectory = build_trajectory(paper_scenario(number), params)
+    sim = Simulation("bare", ExcavatorModel(params), ConstantTorqueController(params),
+                     trajectory, solver=SolverSettings(step_size=step_size,
+                                                       controller_hold="zoh"))
+    n_steps = max(1, int(round(sim.end_time / step_size)))
+    q0, dq0, _ = trajectory.evaluate(0.0)
+    sc = exu.SystemContainer()
+    mbs = sc.AddSystem()
+    handles = ExcavatorModel(params).build(mbs, q0, dq0)
+    tau = dynamics.gravity_torques(np.asarray(q0, float), params)
+    mbs.SetObjectParameter(handles.tree, "jointForceVector", [float(x) for x in tau])
+    n, size = 10, 13
+    modal = mbs.AddNode(eii.NodeGenericODE2(referenceCoordinates=[0.0] * n,
+                                            initialCoordinates=[0.0] * n,
+                                            initialCoordinates_t=[0.0] * n,
+                                            numberOfODE2Coordinates=n))
+    mass, stiffness = np.zeros((size, size)), np.zeros((size, size))
+    mass[3:, 3:] = np.eye(n)
+    stiffness[3:, 3:] = np.diag((2 * np.pi * np.linspace(16.0, 60.0, n)) ** 2)  # ~ the soil's
+    calls = [0, 0]
+    zero_f, zero_j = np.zeros(size), np.zeros((size, size))
+
+    def force(mbs_, t, item, q, q_t):
+        calls[0] += 1
+        return zero_f
+
+    def jacobian(mbs_, t, item, q, q_t, f_ode2, f_ode2_t):
+        calls[1] += 1
+        return zero_j
+    extra = dict(forceUserFunction=force, jacobianUserFunction=jacobian) if user_functions \
+        else {}
+    mbs.AddObject(eii.ObjectGenericODE2(nodeNumbers=[handles.node, modal], massMatrix=mass,
+                                        stiffnessMatrix=stiffness, dampingMatrix=0 * mass,
+                                        **extra))
+    mbs.Assemble()
+    t0 = time.perf_counter()
+    with quiet_stdout():
+        mbs.SolveDynamic(sim._settings(n_steps))
+    return time.perf_counter() - t0, n_steps, calls[0] / n_steps, calls[1] / n_steps
+
+
 def _free_air(number: int, controller: str):
     """Simulation of scenario ``number`` in free air with 'constant' or 'asmpidf'.
     Returns (solver wall s, run_summary)."""
@@ -418,8 +467,26 @@ def part_userfn(runs: Runs, number: int = 1) -> dict:
     print(f"  ratio python/symbolic: whole run {c['ratio_python_over_symbolic_run']:.2f}, "
           f"contact + soil part {c['ratio_python_over_symbolic_contact']:.2f}; peak force "
           f"difference {c['peak_force_rel_diff']:.1e} relative")
+    # Exudyn's own charge for the Python user functions, at the default step
+    def modal(user_functions):
+        out = _modal_callbacks(number, user_functions)
+        return out[0], out[1:]
+    s0, (n0, _, _), _ = best_of(rep_cheap, lambda: modal(False))
+    s1, (n1, f_calls, j_calls), _ = best_of(rep_cheap, lambda: modal(True))
+    callback = dict(modal_body_no_user_functions_us=1e6 * s0 / n0,
+                    modal_body_python_user_functions_us=1e6 * s1 / n1,
+                    force_calls_per_step=f_calls, jacobian_calls_per_step=j_calls,
+                    step_size_s=4e-3)
+    print_table(f"Exudyn's cost of Python user functions (links + 10-mode body, h = 4 ms, "
+                f"functions returning zeros), scenario {number}",
+                ["variant", "us/step", "force calls/step", "Jacobian calls/step"],
+                [["no user functions", fmt(callback["modal_body_no_user_functions_us"], ".2f"),
+                  "0", "0"],
+                 ["Python force + Jacobian user functions",
+                  fmt(callback["modal_body_python_user_functions_us"], ".2f"),
+                  fmt(f_calls, ".2f"), fmt(j_calls, ".2f")]])
     return dict(scenario=number, ladder=ladder, costs_us_per_step=costs,
-                contact_python_vs_symbolic=contact_compare)
+                contact_python_vs_symbolic=contact_compare, python_callback_cost=callback)
 
 
 # --------------------------------------------------------------------------------------------
@@ -469,8 +536,11 @@ def part_modes(repeats: int, number: int = 1) -> dict:
 
 def bench_study():
     from studies.sweep import Study
+    # 8 runs of ~0.3 s: with 4 (the first version, when a run took ~1.5 s) the 2-worker
+    # sweep's fixed cost (starting the worker processes, their imports) was a third of its
+    # wall time and the ratio measured that start, not the throughput of a long study
     return Study(name="bench-throughput", strategy=("penetration-curl",), soil=("sand", "clay"),
-                 depth=(0.2, 0.3),
+                 depth=(0.15, 0.2, 0.25, 0.3),
                  param=(("duration.penetration", (2.5,)), ("duration.curl", (2.5,)),
                         ("solver.settle_time", (0.5,))))
 
@@ -540,7 +610,8 @@ def _sweep_throughput(repeats: int) -> dict:
                      fmt(o["simulated_s_per_wall_s"], ".2f"),
                      fmt(float(np.mean(per_run)) if per_run else None, ".2f"),
                      fmt(float(np.mean(per_cpu)) if per_cpu else None, ".2f")])
-    print_table("sweep throughput (2 soils x 2 depths, 5.5 s simulated a run)",
+    print_table(f"sweep throughput ({len(points)} runs: 2 soils x 4 depths, 5.5 s simulated a "
+                "run)",
                 ["workers", "runs", "ok", "wall s", "runs/min", "sim s / wall s",
                  "wall s a run", "CPU s a run"], rows)
     for workers in (1, 2):

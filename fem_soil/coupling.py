@@ -62,6 +62,9 @@ REACTION_MODELS = ("combined", "fee", "elastic")
 # every step) - so the Python path stays the default.
 CONTACT_BACKENDS = ("python", "symbolic")
 SURFACE_EVERY = 0.05    # s between stored snapshots of the cut surface
+# columns of the kernel's frozen array that the Python side fills
+_F_MAX, _SURFACE_Y, _K_ROCK, _C_ROCK = (kernels.COLUMN[name] for name in
+                                        ("f_max", "surface_y", "k_rock", "c_rock"))
 _UP = np.array([0.0, 1.0])
 
 
@@ -122,6 +125,8 @@ class SoilCoupling:
         self._delta = np.zeros((3, 2))     # m: elastic soil deformation at each point
         self._v_filtered = np.zeros(2)
         self._t_last = None
+        self._ltg = None                 # global indices of (phi, eta), after Assemble
+        self._kernel_args = None         # contact kernel inputs after (q, q_t), per step
         self.modal_history = []          # (t, eta) of every accepted step, for VTK export
         self.surface_history = []        # (t, heights) every SURFACE_EVERY s, for animation
 
@@ -154,6 +159,9 @@ class SoilCoupling:
         self._jacobian = np.zeros((3 + n, 3 + n))
         self._forces, self._soil_forces, self._relative = (np.zeros((3, 2)) for _ in range(3))
         self._slipping = np.zeros(3)
+        self._patch = self.reduced.patch_tables
+        self._kernel_out = (self._gen, self._forces, self._soil_forces, self._relative,
+                            self._slipping, self._jacobian)
         self.modal_node = mbs.AddNode(eii.NodeGenericODE2(
             referenceCoordinates=[0.0] * n, initialCoordinates=[0.0] * n,
             initialCoordinates_t=[0.0] * n, numberOfODE2Coordinates=n))
@@ -231,10 +239,8 @@ class SoilCoupling:
     def _run_kernel(self, q, q_t, factor_r, factor_v, want_jacobian):
         """One call of the compiled contact law on the frozen data; returns the Jacobian
         buffer (with ``want_jacobian``) or the rock penetration (m)."""
-        pen = kernels.contact_evaluate(
-            q, q_t, self._geometry, self._frozen["array"], self._frozen["shapes"],
-            self._rock_data, self._constants, factor_r, factor_v, want_jacobian, self._gen,
-            self._forces, self._soil_forces, self._relative, self._slipping, self._jacobian)
+        pen = kernels.contact_evaluate(q, q_t, *self._kernel_args, factor_r, factor_v,
+                                       want_jacobian, *self._kernel_out)
         return self._jacobian if want_jacobian else pen
 
     def _info(self, rock_pen):
@@ -313,33 +319,41 @@ class SoilCoupling:
         return force, k_r, k_v, slipping, soil_force
 
     def _force_uf(self, mbs, t, item, q, q_t):
-        if self._frozen is None:
+        args = self._kernel_args           # the kernel's inputs after (q, q_t), set per step
+        if args is None:
             return np.zeros(self._size)
-        self._run_kernel(np.asarray(q), np.asarray(q_t), 0.0, 0.0, False)
+        # Exudyn passes lists: as arrays, the kernel reads them without numba's list reflection
+        kernels.contact_evaluate(np.asarray(q), np.asarray(q_t), *args, 0.0, 0.0, False,
+                                 *self._kernel_out)
         return self._gen                          # Exudyn copies it
 
     def _jacobian_uf(self, mbs, t, item, q, q_t, f_ode2, f_ode2_t):
-        if self._frozen is None:
+        args = self._kernel_args
+        if args is None:
             return np.zeros((self._size, self._size))
-        return self._run_kernel(np.asarray(q), np.asarray(q_t), float(f_ode2),
-                                float(f_ode2_t), True)
+        kernels.contact_evaluate(np.asarray(q), np.asarray(q_t), *args, f_ode2, f_ode2_t, True,
+                                 *self._kernel_out)
+        return self._jacobian
 
     # ------------------------------------------------------------------ per-step update
     def _state(self):
-        mbs = self._mbs
-        cv, ct = exu.OutputVariableType.Coordinates, exu.OutputVariableType.Coordinates_t
-        q = np.concatenate([mbs.GetNodeOutput(self._node_links, cv),
-                            mbs.GetNodeOutput(self.modal_node, cv)])
-        q_t = np.concatenate([mbs.GetNodeOutput(self._node_links, ct),
-                              mbs.GetNodeOutput(self.modal_node, ct)])
-        return q, q_t
+        """(q, q_t) = ((phi, eta), (dphi, deta)) at the current (accepted) state: one read of
+        the system's coordinates each, indexed by the two nodes' coordinate maps (~1 us;
+        four node reads and two concatenations cost ~3)."""
+        data = self._mbs.systemData
+        if self._ltg is None:
+            self._ltg = np.array([*data.GetNodeLTGODE2(self._node_links),
+                                  *data.GetNodeLTGODE2(self.modal_node)], dtype=np.int64)
+        current = exu.ConfigurationType.Current
+        return (data.GetODE2Coordinates(current)[self._ltg],
+                data.GetODE2Coordinates_t(current)[self._ltg])
 
     def pre_step(self, t, q_joint, dq_joint):
         """Accept the last step (elastic states, failed soil) and freeze data for the next."""
         q, q_t = self._state()
         if self._frozen is not None:
-            self._accept(self._info(self._run_kernel(q, q_t, 0.0, 0.0, False)))
-            self._accepted_f_max = sum(self._frozen["f_max"])
+            self._accept(self._run_kernel(q, q_t, 0.0, 0.0, False))
+            self._accepted_f_max = sum(self._frozen["f_max"].tolist())
         dt = 0.0 if self._t_last is None else t - self._t_last
         self._t_last = t
         self.modal_history.append((t, q[3:].copy()))
@@ -347,81 +361,74 @@ class SoilCoupling:
             self.surface_history.append((t, self.surface.h.copy()))
         self._freeze(q, q_t, dt)
 
-    def _accept(self, info):
-        self._last = info
-        if info["rock_pen"] > self.settings.max_rock_penetration:
-            self._failure = (f"bucket tip penetrated the rock by {1e3 * info['rock_pen']:.1f} mm "
+    def _accept(self, rock_pen):
+        """Accept the step whose end state the kernel just evaluated (its outputs are in the
+        coupling's buffers): the forces for the log, the rock check, and for the plastic
+        models the elastic deformations and the cut (fem_soil.kernels.accept_points)."""
+        self._last = dict(forces=self._forces.copy(), rock_pen=float(rock_pen))
+        if rock_pen > self.settings.max_rock_penetration:
+            self._failure = (f"bucket tip penetrated the rock by {1e3 * rock_pen:.1f} mm "
                              f"(bound {1e3 * self.settings.max_rock_penetration:.0f} mm)")
         if self.reaction == "elastic":
             return
         fz = self._frozen
-        delta = np.zeros((3, 2))
-        for k in range(3):
-            fx, fy = info["soil_forces"][k]
-            if fz["f_max"][k] <= 0.0 or (fx == 0.0 and fy == 0.0):
-                continue                                 # unloaded: no elastic deformation
-            r_n, r = fz["relative"][k], info["r"][k]
-            if info["slipping"][k]:
-                # plastic: the elastic deformation is the one that carries the yield force
-                delta[k] = -(fz["compliance"][k] @ (fx, fy))
-                volume = self.surface.cut(r_n, np.asarray(r))
-                if k == 0:
-                    self.removed_volume += volume
-                    self.collected_volume = min(self.capacity, self.collected_volume + volume)
-                else:
-                    self.displaced_volume += volume
-            else:
-                delta[k] = fz["deltas"][k] + (r[0] - r_n[0], r[1] - r_n[1])
+        areas, delta = np.empty(3), np.empty((3, 2))
+        surface = self.surface
+        kernels.accept_points(fz["f_max"], self._soil_forces, self._slipping, self._relative,
+                              fz["relative"], fz["deltas"], fz["compliance"], surface.x,
+                              surface.h, surface.dx, areas, delta)
+        if areas.any():
+            volumes = surface.width * areas
+            self.removed_volume += volumes[0]           # the edge's cut goes into the bucket
+            self.collected_volume = min(self.capacity, self.collected_volume + volumes[0])
+            self.displaced_volume += volumes[1] + volumes[2]   # pushed aside by the back
         self._delta = delta
 
     def _freeze(self, q, q_t, dt=0.0):
         """Freeze the next step's contact data at the accepted state (q, q_t) (see the module
-        docstring): the compiled part (fem_soil.kernels.freeze_points), then what needs the
-        cut surface: depth of cut, resistance f_max and the elastic model's surface."""
+        docstring): the compiled part (fem_soil.kernels.freeze_step: kinematics, patch
+        shapes and compliances, stiffness, anchors, depth of cut), then the resistances f_max
+        (the FEE and bearing callbacks) and the elastic model's surface."""
         s = self.settings
-        n = self.n_modes
-        kin = np.empty((3, 8))
-        kernels.contact_points(q[0], q[1], q[2], self._geometry, kin)
-        shapes, residuals = np.empty((6, n)), np.empty((3, 2, 2))
-        self.reduced.shapes_and_residuals_into(kin[:, 0].copy(), kin[:, 1].copy(), shapes,
-                                               residuals)
-        array = np.zeros((3, kernels.FROZEN_COLUMNS))
-        relative, displacement, v = np.empty((3, 2)), np.empty((3, 2)), np.empty(2)
-        compliance = np.empty((3, 2, 2))
-        deltas = self._delta if self._frozen is not None else np.zeros((3, 2))
-        kernels.freeze_points(kin, shapes, residuals, q_t, q[3:], q_t[3:], deltas,
-                              1.0 / s.penalty, self.reaction == "fee",
-                              s.contact_damping_ratio, s.bucket_mass, array, relative,
-                              displacement, v, compliance)
-        # the intact surface either side of every point, read at once (depth_of_cut)
-        la = s.cut_lookahead
-        heights = self.surface.height(relative[:, :1] + np.array([-la, 0.0, la]))
-        depth = np.maximum(0.0, heights.max(axis=1) - relative[:, 1])
+        fz = dict(shapes=np.empty((6, self.n_modes)),
+                  array=np.zeros((3, kernels.FROZEN_COLUMNS)), relative=np.empty((3, 2)),
+                  deltas=self._delta if self._frozen is not None else np.zeros((3, 2)),
+                  compliance=np.empty((3, 2, 2)), displacement=np.empty((3, 2)),
+                  depth=np.empty(3), f_max=np.zeros(3))
+        v, heights = np.empty(2), np.empty((3, 3))
+        surface = self.surface
+        kernels.freeze_step(q, q_t, self._geometry, *self._patch, fz["deltas"],
+                            1.0 / s.penalty, self.reaction == "fee", s.contact_damping_ratio,
+                            s.bucket_mass, surface.x, surface.h, surface.ground_y,
+                            s.cut_lookahead, fz["shapes"], fz["array"], fz["relative"],
+                            fz["displacement"], v, fz["compliance"], heights, fz["depth"])
         a = min(1.0, dt / s.direction_time)
-        self._v_filtered = self._v_filtered + a * (v - self._v_filtered)
-        f_max = [0.0, 0.0, 0.0]
+        vf = self._v_filtered
+        vf[0] += a * (v[0] - vf[0])
+        vf[1] += a * (v[1] - vf[1])
+        depth, f_max = fz["depth"].tolist(), fz["f_max"]
+        array = fz["array"]
         if self.reaction != "elastic":
             if depth[0] > 0.0 and self.cutting_force is not None:
-                f_max[0] = float(self.cutting_force(relative[0], self._v_filtered, q[:3],
-                                                    float(depth[0]), dt))
+                f_max[0] = self.cutting_force(fz["relative"][0], vf.copy(), q[:3], depth[0],
+                                              dt)
             if self.bearing_pressure is not None:
                 for k in (1, 2):
                     if depth[k] > 0.0:
-                        f_max[k] = float(self.bearing_pressure(float(depth[k]))) \
-                            * self.width * s.heel_breadth
-        col = kernels.COLUMN
-        array[:, col["f_max"]] = f_max
-        array[:, col["surface_y"]] = self.surface.initial_height \
-            if self.reaction == "elastic" else heights[:, 1]         # height(r[0])
+                        f_max[k] = self.bearing_pressure(depth[k]) * self.width \
+                            * s.heel_breadth
+            array[:, _F_MAX] = f_max
+            array[:, _SURFACE_Y] = heights[:, 1]                      # height(r[0])
+        else:
+            array[:, _SURFACE_Y] = self.surface.initial_height
         if self.rock is not None:
-            array[0, col["k_rock"]], array[0, col["c_rock"]] = (self.rock.stiffness,
-                                                               self.rock.damping)
-        self._frozen = dict(array=array, shapes=shapes, relative=relative, deltas=deltas,
-                            compliance=compliance, displacement=displacement, depth=depth,
-                            f_max=f_max)
+            array[0, _K_ROCK], array[0, _C_ROCK] = self.rock.stiffness, self.rock.damping
+        self._frozen = fz
+        self._kernel_args = (self._geometry, array, fz["shapes"], self._rock_data,
+                             self._constants)
         if self._compiled is not None:
             for k, point in enumerate(self._compiled):
-                point.set_frozen(array[k], shapes[2 * k:2 * k + 2])
+                point.set_frozen(array[k], fz["shapes"][2 * k:2 * k + 2])
 
     def depth_of_cut(self, point) -> float:
         """Depth of a point below the intact surface within the look-ahead on both sides (m)."""
@@ -441,15 +448,15 @@ class SoilCoupling:
         last accepted state: the paper's bucket-soil reaction force."""
         if self._last is None:
             return np.zeros(2)
-        (fx0, fy0), (fx1, fy1), (fx2, fy2) = self._last["forces"]
-        return np.array([fx0 + fx1 + fx2, fy0 + fy1 + fy2])
+        f = self._last["forces"]
+        return np.array([f[0, 0] + f[1, 0] + f[2, 0], f[0, 1] + f[1, 1] + f[2, 1]])
 
     def extra_series(self) -> dict:
         fz = self._frozen
         last = self._last
         if last:
-            (_, _), (fx1, fy1), (fx2, fy2) = last["forces"]
-            heel = math.hypot(fx1 + fx2, fy1 + fy2)             # outer surface
+            f = last["forces"]
+            heel = math.hypot(f[1, 0] + f[2, 0], f[1, 1] + f[2, 1])     # outer surface
         else:
             heel = 0.0
         return dict(depth_of_cut=float(fz["depth"][0]) if fz else 0.0,

@@ -134,7 +134,8 @@ def fee_factors(rake_angle, beta, phi, delta):
     return n_gamma, n_c, n_a, n_q
 
 
-def _fee_factors_scalar(a: float, b: float, ph: float, de: float):
+@njit(cache=True)
+def _fee_factors_scalar(a, b, ph, de):
     """:func:`fee_factors` for floats (math instead of numpy: the coupling's FEE path)."""
     cot_a, cot_b, cot_bp = 1.0 / math.tan(a), 1.0 / math.tan(b), 1.0 / math.tan(b + ph)
     d = math.cos(a + de) + math.sin(a + de) * cot_bp
@@ -271,26 +272,40 @@ class CuttingForce:
 def _fee(width: float, depth: float, alpha: float, gamma: float, c: float, ca: float,
          q: float, phi: float, delta: float, blade_length: float | None) -> CuttingForce:
     """FEE without argument checks (alpha in (0, pi - phi - delta), width > 0)."""
+    p, h, v, c_a, beta, n_g, n_c, n_a, n_q, d_b, q_eff = _fee_kernel(
+        width, depth, alpha, gamma, c, ca, q, phi, delta,
+        -1.0 if blade_length is None else float(blade_length))
+    return CuttingForce(p, h, v, c_a, beta, n_g, n_c, n_a, n_q, alpha, depth, width, d_b, q_eff)
+
+
+@njit(cache=True)
+def _fee_kernel(width, depth, alpha, gamma, c, ca, q, phi, delta, blade_length):
+    """:func:`_fee` compiled (the coupling's FEE every 10 ms of cutting); blade_length <= 0
+    means none (the blade reaches the surface).  Returns (P, H, V, C_a, beta, N_gamma, N_c,
+    N_a, N_q, d_b, q_eff) as in :class:`CuttingForce`."""
     if depth <= 0.0:
         d_b, q_eff = 0.0, q
         # failure angle of a vanishing cut: the depth-linear terms dominate the d^2 term
-        weights = (0.0, c, ca, q) if (c > 0 or ca > 0 or q > 0) else (1.0, 0.0, 0.0, 0.0)
+        if c > 0 or ca > 0 or q > 0:
+            wg, wc, wa, wq = 0.0, c, ca, q
+        else:
+            wg, wc, wa, wq = 1.0, 0.0, 0.0, 0.0
     else:
-        d_b = depth if blade_length is None else min(depth, blade_length * math.sin(alpha))
+        d_b = depth if blade_length <= 0.0 else min(depth, blade_length * math.sin(alpha))
         # soil above a buried blade top acts as surcharge on the wedge (Reece 1964 surcharge
         # term; McKyes 1985, ch. 4: q is any load on the wedge's upper surface)
         q_eff = q + gamma * (depth - d_b)
-        weights = (gamma * d_b * d_b, c * d_b, ca * d_b, q_eff * d_b)
-    beta = critical_failure_angle(alpha, phi, delta, *weights)
-    n_g, n_c, n_a, n_q = fee_factors(alpha, beta, phi, delta)
+        wg, wc, wa, wq = gamma * d_b * d_b, c * d_b, ca * d_b, q_eff * d_b
+    beta = _critical_beta_grid(alpha, phi, delta, wg, wc, wa, wq, math.pi - alpha - phi - delta,
+                               _BETA_GRID, _BETA_LEVELS, _BETA_REFINE)
+    n_g, n_c, n_a, n_q = _fee_factors_scalar(alpha, beta, phi, delta)
     if d_b <= 0.0:
-        return CuttingForce(0.0, 0.0, 0.0, 0.0, beta, n_g, n_c, n_a, n_q, alpha, depth, width,
-                            0.0, q_eff)
+        return 0.0, 0.0, 0.0, 0.0, beta, n_g, n_c, n_a, n_q, 0.0, q_eff
     p = width * (gamma * d_b * d_b * n_g + c * d_b * n_c + ca * d_b * n_a + q_eff * d_b * n_q)
     c_a = ca * width * d_b / math.sin(alpha)
     h = p * math.sin(alpha + delta) + c_a * math.cos(alpha)
     v = p * math.cos(alpha + delta) - c_a * math.sin(alpha)
-    return CuttingForce(p, h, v, c_a, beta, n_g, n_c, n_a, n_q, alpha, depth, width, d_b, q_eff)
+    return p, h, v, c_a, beta, n_g, n_c, n_a, n_q, d_b, q_eff
 
 
 def fee_force(width: float, depth: float, rake_angle: float, soil: SoilMaterial,
@@ -332,6 +347,7 @@ def fee_force(width: float, depth: float, rake_angle: float, soil: SoilMaterial,
 # Edge (penetration) resistance
 
 
+@njit(cache=True)
 def bearing_capacity_factors(phi: float) -> tuple[float, float, float]:
     """Strip-footing bearing capacity factors (N_c, N_q, N_gamma) for friction angle phi (rad).
 
@@ -358,17 +374,24 @@ def edge_bearing_pressure(depth: float, soil: SoilMaterial, edge_thickness: floa
     out (a long, thin strip; depth factors would raise q_u, so this is a lower estimate).
     Returns 0 for depth <= 0.
     """
+    return _edge_bearing_kernel(float(depth), soil.cohesion, soil.unit_weight(gravity),
+                                soil.friction_angle, float(edge_thickness))
+
+
+@njit(cache=True)
+def _edge_bearing_kernel(depth, cohesion, gamma, phi, edge_thickness):
+    """:func:`edge_bearing_pressure` on the soil's constants (compiled), Pa."""
     if depth <= 0.0:
         return 0.0
-    gamma = soil.unit_weight(gravity)
-    n_c, n_q, n_g = bearing_capacity_factors(soil.friction_angle)
-    return soil.cohesion * n_c + gamma * depth * n_q + 0.5 * gamma * edge_thickness * n_g
+    n_c, n_q, n_g = bearing_capacity_factors(phi)
+    return cohesion * n_c + gamma * depth * n_q + 0.5 * gamma * edge_thickness * n_g
 
 
 # --------------------------------------------------------------------------------------------
 # Resistance on the bucket edge in the x-y plane
 
 
+@njit(cache=True)
 def _smoothstep(t: float) -> float:
     t = min(max(t, 0.0), 1.0)
     return t * t * (3.0 - 2.0 * t)
@@ -452,42 +475,93 @@ def cutting_force_vector(edge_velocity_dir, blade_direction, depth: float, width
         raise ValueError("blade_direction: must be a non-zero vector")
     if depth <= 0.0 or speed == 0.0:
         return np.zeros(2)
-    ux, uy = u[0] / speed, u[1] / speed
-    bx, by = b[0] / bl, b[1] / bl
+    gamma = soil.unit_weight(gravity)
+    q = soil.surcharge if surcharge is None else float(surcharge)
+    scale = math.tanh(speed / v_reg) if v_reg > 0.0 else 1.0
+    fx, fy = _cutting_force_kernel(u[0] / speed, u[1] / speed, b[0] / bl, b[1] / bl,
+                                   float(depth), float(width), gamma, soil.cohesion,
+                                   soil.adhesion, q, soil.friction_angle,
+                                   soil.soil_tool_friction_angle, float(blade_length),
+                                   float(edge_thickness), int(interior_side),
+                                   float(blend_angle))
+    return np.array([fx * scale, fy * scale])
+
+
+@njit(cache=True)
+def _cutting_force_kernel(ux, uy, bx, by, depth, width, gamma, cohesion, adhesion, q, phi,
+                          delta, blade_length, edge_thickness, interior_side, blend_angle):
+    """The model of :func:`cutting_force_vector` (compiled) for the unit travel (ux, uy), the
+    unit floor direction (bx, by), depth > 0 and the soil's constants; returns (fx, fy) in N
+    before the velocity scale."""
     # interior normal n_in = side * rot90(b); signed rake
     nx, ny = -interior_side * by, interior_side * bx
     cos_a = -(bx * ux + by * uy)
     sin_s = nx * ux + ny * uy
     alpha_s = math.atan2(sin_s, cos_a)
     alpha = abs(alpha_s)
-    scale = math.tanh(speed / v_reg) if v_reg > 0.0 else 1.0
-    gamma = soil.unit_weight(gravity)
-    phi, delta = soil.friction_angle, soil.soil_tool_friction_angle
-    q = soil.surcharge if surcharge is None else float(surcharge)
-
     fx = fy = 0.0
     # 1. wedge on the leading face
     fade = 1.0 - _smoothstep((alpha - _FADE[0]) / (_FADE[1] - _FADE[0]))
     if fade > 0.0:
         a_eff = min(max(alpha, _RAKE_MIN), _FADE[0], 0.98 * (math.pi - phi - delta))
         l_sub = min(blade_length, depth / by) if by > 1e-12 else blade_length
-        res = _fee(width, depth, a_eff, gamma, soil.cohesion, soil.adhesion, q, phi, delta,
-                   l_sub)
-        w_in = _smoothstep((alpha_s + blend_angle) / (2.0 * blend_angle)) if blend_angle > 0 \
-            else (1.0 if alpha_s >= 0 else 0.0)
-        lat = res.vertical * (2.0 * w_in - 1.0)
+        _, horizontal, vertical, _, _, _, _, _, _, _, _ = _fee_kernel(
+            width, depth, a_eff, gamma, cohesion, adhesion, q, phi, delta, l_sub)
+        if blend_angle > 0:
+            w_in = _smoothstep((alpha_s + blend_angle) / (2.0 * blend_angle))
+        else:
+            w_in = 1.0 if alpha_s >= 0 else 0.0
+        lat = vertical * (2.0 * w_in - 1.0)
         # e2 = -side * rot90(u) = -side * (-uy, ux)
         e2x, e2y = interior_side * uy, -interior_side * ux
-        fx -= fade * (res.horizontal * ux + lat * e2x)
-        fy -= fade * (res.horizontal * uy + lat * e2y)
+        fx -= fade * (horizontal * ux + lat * e2x)
+        fy -= fade * (horizontal * uy + lat * e2y)
     # 2. bearing on the end face of the edge
     if cos_a > 0.0:
         # engagement ramp over the first edge thickness of depth (regularisation: a bevelled
         # edge comes into full contact over its thickness; avoids a force step at d = 0 in
         # cohesive soil, where c N_c t w is not small)
         engage = _smoothstep(depth / edge_thickness) if edge_thickness > 0.0 else 0.0
-        f_e = edge_bearing_pressure(depth, soil, edge_thickness, gravity) * edge_thickness \
-            * width * cos_a * engage
+        f_e = _edge_bearing_kernel(depth, cohesion, gamma, phi, edge_thickness) \
+            * edge_thickness * width * cos_a * engage
         fx += f_e * bx
         fy += f_e * by
-    return np.array([fx * scale, fy * scale])
+    return fx, fy
+
+
+class EdgeResistance:
+    """:func:`cutting_force_vector` and :func:`edge_bearing_pressure` for one soil and one
+    bucket edge, with the arguments checked once here instead of at every call (the soil
+    coupling asks every step; the checks cost more than the compiled model).  Same keyword
+    arguments and units as :func:`cutting_force_vector`; tests/test_optimised_paths.py checks
+    both methods against those functions."""
+
+    def __init__(self, soil: SoilMaterial, width: float, *, gravity: float = 9.81,
+                 blade_length: float = DEFAULT_BLADE_LENGTH,
+                 edge_thickness: float = DEFAULT_EDGE_THICKNESS, interior_side: int = 1,
+                 blend_angle: float = math.radians(5.0)):
+        # one call of the checked function validates every argument (ValueError naming it)
+        cutting_force_vector((1.0, 0.0), (-1.0, 0.0), 0.1, width, soil, gravity=gravity,
+                             blade_length=blade_length, edge_thickness=edge_thickness,
+                             interior_side=interior_side, blend_angle=blend_angle)
+        self._soil = (soil.unit_weight(gravity), soil.cohesion, soil.adhesion, soil.surcharge,
+                      soil.friction_angle, soil.soil_tool_friction_angle)
+        self._edge = (float(blade_length), float(edge_thickness), int(interior_side),
+                      float(blend_angle))
+        self.width = float(width)
+
+    def cutting_force(self, ux: float, uy: float, bx: float, by: float,
+                      depth: float) -> tuple[float, float]:
+        """(fx, fy) in N of :func:`cutting_force_vector` for the unit travel (ux, uy), the unit
+        floor direction (bx, by) and the depth (m); (0, 0) for depth <= 0."""
+        if not depth > 0.0:
+            return 0.0, 0.0
+        gamma, c, ca, q, phi, delta = self._soil
+        blade_length, edge_thickness, side, blend = self._edge
+        return _cutting_force_kernel(ux, uy, bx, by, depth, self.width, gamma, c, ca, q, phi,
+                                     delta, blade_length, edge_thickness, side, blend)
+
+    def bearing_pressure(self, depth: float, breadth: float) -> float:
+        """:func:`edge_bearing_pressure` (Pa) at ``depth`` (m) of a strip of ``breadth`` (m)."""
+        gamma, c, _, _, phi, _ = self._soil
+        return _edge_bearing_kernel(depth, c, gamma, phi, breadth)

@@ -308,3 +308,104 @@ def freeze_points(kin, shapes, residuals, q_t, eta, eta_t, deltas, soft, rigid_p
         else:
             row[8], row[9], row[10] = 0.0, 0.0, 0.0
         row[12] = k11
+
+
+@njit(cache=True)
+def surface_heights(x_nodes, h_nodes, ground_y, xs, out):
+    """CutSurface.height at the points xs (m): linear between nodes, ground_y outside."""
+    n = x_nodes.shape[0]
+    for p in range(xs.shape[0]):
+        x = xs[p]
+        if x < x_nodes[0] or x > x_nodes[n - 1]:
+            out[p] = ground_y
+            continue
+        i = min(max(np.searchsorted(x_nodes, x, side="right") - 1, 0), n - 2)
+        s = (x - x_nodes[i]) / (x_nodes[i + 1] - x_nodes[i])
+        out[p] = h_nodes[i] + s * (h_nodes[i + 1] - h_nodes[i])
+
+
+@njit(cache=True)
+def accept_points(f_max, soil_forces, slipping, relative, relative_n, deltas_n, compliance,
+                  x_nodes, h_nodes, dx, areas, deltas):
+    """Accept a step at the three points (fem_soil.coupling.SoilCoupling._accept): the elastic
+    soil deformation carried into the next step (``deltas``, m) and, where the soil failed,
+    the cut along the point's path from its start-of-step position ``relative_n`` to
+    ``relative`` (the surface heights ``h_nodes`` lowered in place; the removed cross-section
+    per point into ``areas``, m^2).
+
+    Unloaded points (no resistance, or no soil force) keep no deformation; slipping ones the
+    deformation that carries the yield force, -C F; sticking ones the start-of-step
+    deformation plus the point's motion relative to the soil.
+    """
+    for k in range(3):
+        areas[k] = 0.0
+        fx, fy = soil_forces[k, 0], soil_forces[k, 1]
+        if f_max[k] <= 0.0 or (fx == 0.0 and fy == 0.0):
+            deltas[k, 0] = deltas[k, 1] = 0.0
+        elif slipping[k] > 0.5:
+            deltas[k, 0] = -(compliance[k, 0, 0] * fx + compliance[k, 0, 1] * fy)
+            deltas[k, 1] = -(compliance[k, 1, 0] * fx + compliance[k, 1, 1] * fy)
+            areas[k] = cut_profile(x_nodes, h_nodes, dx, relative_n[k, 0], relative_n[k, 1],
+                                   relative[k, 0], relative[k, 1])
+        else:
+            deltas[k, 0] = deltas_n[k, 0] + relative[k, 0] - relative_n[k, 0]
+            deltas[k, 1] = deltas_n[k, 1] + relative[k, 1] - relative_n[k, 1]
+
+
+@njit(cache=True)
+def cut_profile(x, h, dx, x0, y0, x1, y1):
+    """:meth:`CutSurface.cut` on the node heights ``h`` (changed in place) of the grid ``x``
+    with spacing dx (m), compiled (the coupling cuts ~1.5 times a step).  Returns the removed
+    cross-section area (m^2)."""
+    if x1 < x0:
+        x0, y0, x1, y1 = x1, y1, x0, y0
+    i0 = np.searchsorted(x, x0, side="left")
+    i1 = np.searchsorted(x, x1, side="right")
+    if i1 <= i0:
+        return 0.0
+    total = 0.0
+    first = last = 0.0
+    for i in range(i0, i1):
+        if x1 > x0:
+            yp = y0 + (y1 - y0) * (x[i] - x0) / (x1 - x0)
+        else:                                   # vertical segment exactly on a node
+            yp = min(y0, y1)
+        drop = max(h[i] - yp, 0.0)
+        h[i] -= drop
+        total += drop
+        if i == i0:
+            first = drop
+        last = drop
+    if total == 0.0:
+        return 0.0
+    # area between old and new profile: trapezoid of the drop, which is zero at the
+    # neighbouring (untouched) nodes i0 - 1 and i1
+    return dx * (total - 0.5 * (first * (i0 == 0) + last * (i1 == h.size)))
+
+
+@njit(cache=True)
+def freeze_step(q, q_t, geometry, patch_xs, patch_ys, n_cells_x, phi_cells, residual_cells,
+                deltas, soft, rigid_plastic, damping_ratio, bucket_mass, x_nodes, h_nodes,
+                ground_y, lookahead, shapes, frozen, relative, displacement, edge_velocity,
+                compliance, heights, depth):
+    """The coupling's whole per-step freeze that needs no Python callback, in one call:
+    :func:`contact_points`, :func:`patch_interpolation`, :func:`freeze_points`, then the
+    intact surface at each point and lookahead either side of it (``heights`` (3, 3): x - la,
+    x, x + la) and the depth of cut below the highest of them (``depth`` (3,), >= 0)."""
+    kin = np.empty((3, 8))
+    contact_points(q[0], q[1], q[2], geometry, kin)
+    residuals = np.empty((3, 2, 2))
+    patch_interpolation(patch_xs, patch_ys, n_cells_x, phi_cells, residual_cells,
+                        kin[:, 0].copy(), kin[:, 1].copy(), shapes, residuals)
+    n = shapes.shape[1]
+    freeze_points(kin, shapes, residuals, q_t, q[3:3 + n], q_t[3:3 + n], deltas, soft,
+                  rigid_plastic, damping_ratio, bucket_mass, frozen, relative, displacement,
+                  edge_velocity, compliance)
+    xs = np.empty(3)
+    row = np.empty(3)
+    for k in range(3):
+        xs[0], xs[1], xs[2] = relative[k, 0] - lookahead, relative[k, 0], \
+            relative[k, 0] + lookahead
+        surface_heights(x_nodes, h_nodes, ground_y, xs, row)
+        heights[k, 0], heights[k, 1], heights[k, 2] = row[0], row[1], row[2]
+        depth[k] = max(0.0, max(row[0], max(row[1], row[2])) - relative[k, 1])

@@ -505,13 +505,19 @@ class ReducedSoil:
         blocks = np.einsum("pk,pkm->pm", w, self._R_cells[cells]).reshape(-1, 2, 4, 2)
         return phi, np.einsum("piaj,pa->pij", blocks, w)
 
+    @property
+    def patch_tables(self) -> tuple:
+        """(x axis, y axis, cells along x, Phi per cell corner, R per cell corner): the
+        precomputed patch tables the compiled interpolation reads
+        (fem_soil.kernels.patch_interpolation)."""
+        return self._xs_array, self._ys_array, self._ncx, self._phi_cells, self._R_cells
+
     def shapes_and_residuals_into(self, xs: np.ndarray, ys: np.ndarray, shapes: np.ndarray,
                                   residuals: np.ndarray) -> None:
         """:meth:`shapes_and_residuals` written into preallocated ``shapes`` (2m, n) and
         ``residuals`` (m, 2, 2), compiled (fem_soil.kernels.patch_interpolation): the
         coupling's per-step call.  xs, ys (m,) must be finite (the caller's check)."""
-        kernels.patch_interpolation(self._xs_array, self._ys_array, self._ncx,
-                                    self._phi_cells, self._R_cells, xs, ys, shapes, residuals)
+        kernels.patch_interpolation(*self.patch_tables, xs, ys, shapes, residuals)
 
     def modal_force(self, x: float, y: float, F2) -> np.ndarray:
         """Generalised modal force phi^T F2 (n,), N kg^-1/2, of an in-plane force F2 = (Fx, Fy)

@@ -22,7 +22,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+
+from fem_soil import kernels
 
 __all__ = ["CutSurface", "BucketFill", "DEFAULT_GROUND_Y"]
 
@@ -121,7 +122,7 @@ class CutSurface:
         segment that crosses no node (shorter than dx in x, e.g. a vertical plunge) removes
         nothing; :meth:`depth_below` still sees the edge below the surface.
         """
-        area = _cut_profile(self.x, self.h, self.dx, float(p_prev[0]), float(p_prev[1]),
+        area = kernels.cut_profile(self.x, self.h, self.dx, float(p_prev[0]), float(p_prev[1]),
                             float(p_now[0]), float(p_now[1]))
         return self.width * area
 
@@ -227,33 +228,3 @@ class BucketFill:
         v, self.volume = self.volume, 0.0
         return v
 
-
-@njit(cache=True)
-def _cut_profile(x, h, dx, x0, y0, x1, y1):
-    """:meth:`CutSurface.cut` on the node heights ``h`` (changed in place) of the grid ``x``
-    with spacing dx (m), compiled (the coupling cuts ~1.5 times a step).  Returns the removed
-    cross-section area (m^2)."""
-    if x1 < x0:
-        x0, y0, x1, y1 = x1, y1, x0, y0
-    i0 = np.searchsorted(x, x0, side="left")
-    i1 = np.searchsorted(x, x1, side="right")
-    if i1 <= i0:
-        return 0.0
-    total = 0.0
-    first = last = 0.0
-    for i in range(i0, i1):
-        if x1 > x0:
-            yp = y0 + (y1 - y0) * (x[i] - x0) / (x1 - x0)
-        else:                                   # vertical segment exactly on a node
-            yp = min(y0, y1)
-        drop = max(h[i] - yp, 0.0)
-        h[i] -= drop
-        total += drop
-        if i == i0:
-            first = drop
-        last = drop
-    if total == 0.0:
-        return 0.0
-    # area between old and new profile: trapezoid of the drop, which is zero at the
-    # neighbouring (untouched) nodes i0 - 1 and i1
-    return dx * (total - 0.5 * (first * (i0 == 0) + last * (i1 == h.size)))

@@ -47,6 +47,9 @@ CONTROLLER_HOLDS = ("auto", "zoh", "implicit")
 AUTO_STEP = {"zoh": 1e-3, "implicit": 4e-3}
 
 
+REFERENCE_AHEAD = 128   # steps of the reference evaluated at once (Simulation.run)
+
+
 @dataclass(frozen=True)
 class SolverSettings(ParameterSet):
     """Time integration settings (implicit generalized-alpha)."""
@@ -264,24 +267,32 @@ class Simulation:
         self.controller.reset(0.0, q0, np.asarray(dq0, dtype=float))
         state = dict(t_last=-1.0, t_accepted=0.0, failure=None, tau=np.zeros(3),
                      ref=self.reference)
-        limits = (np.array(self.model.params.q_min) - self.solver.joint_limit_margin,
-                  np.array(self.model.params.q_max) + self.solver.joint_limit_margin)
+        lower = [q - self.solver.joint_limit_margin for q in self.model.params.q_min]
+        upper = [q + self.solver.joint_limit_margin for q in self.model.params.q_max]
         node, tree = handles.node, handles.tree
         coords = exu.OutputVariableType.Coordinates
         coords_t = exu.OutputVariableType.Coordinates_t
         report_every = max(1, n_steps // 100)
-        # The reference at the nominal step times, evaluated at once (evaluate_many: ~20 us a
-        # step of per-call numpy overhead saved); a retried (shortened) step or a re-planned
-        # reference falls back to evaluate().
-        table = self.reference.evaluate_many(np.arange(n_steps + 1) * h) \
-            if hasattr(self.reference, "evaluate_many") else None
+        # The reference is evaluated ahead, for REFERENCE_AHEAD steps at once (evaluate_many:
+        # ~20 us a step of per-call numpy overhead saved), on the times t_n + j h; a re-planned
+        # reference or a time off that grid (after a retried, shortened step) starts a new
+        # block at t_n.
+        ahead = dict(ref=None, t=np.empty(0), table=None, next=0, blocks=0)
 
         def reference_at(ref_obj, t_n):
-            k = int(round(t_n / h))
-            if table is not None and ref_obj is self.reference and k <= n_steps \
-                    and abs(t_n - k * h) <= 1e-9 * h:
-                return table[0][k], table[1][k], table[2][k]
-            return ref_obj.evaluate(t_n)
+            j = ahead["next"]
+            if ref_obj is not ahead["ref"] or j >= len(ahead["t"]) \
+                    or abs(ahead["t"][j] - t_n) > 1e-9 * h:
+                if not hasattr(ref_obj, "evaluate_many"):
+                    return ref_obj.evaluate(t_n)
+                ahead.update(ref=ref_obj, t=t_n + np.arange(REFERENCE_AHEAD) * h, next=0,
+                             blocks=ahead["blocks"] + 1)
+                ahead["table"] = ref_obj.evaluate_many(ahead["t"])
+                j = 0
+            ahead["next"] = j + 1
+            table = ahead["table"]
+            return table[0][j], table[1][j], table[2][j]
+        self._reference_blocks = ahead       # for tests and benchmarks: how often it restarted
 
         def sample(t_n):
             q = np.asarray(mbs.GetNodeOutput(node, coords)) + offsets
@@ -301,11 +312,12 @@ class Simulation:
             if t_n <= state["t_last"] + 1e-12:        # a retried step: nothing advances again
                 return True
             q, dq = sample(t_n)
-            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
+            q_list = q.tolist()          # floats: the checks cost ~1 us, numpy's ~10 us
+            if not all(map(math.isfinite, q_list + dq.tolist())):
                 return fail(t_n, "the state became NaN or infinite")
-            bad = np.flatnonzero((q < limits[0]) | (q > limits[1]))
-            if bad.size:
-                k = int(bad[0])
+            bad = [k for k in range(3) if not lower[k] <= q_list[k] <= upper[k]]
+            if bad:
+                k = bad[0]
                 return fail(t_n, f"{JOINT_NAMES[k]} joint left its limits: q = {q[k]:.4f} rad "
                                  f"({math.degrees(q[k]):.1f} deg), allowed "
                                  f"[{math.degrees(self.model.params.q_min[k]):.0f}, "
@@ -328,7 +340,7 @@ class Simulation:
             if state["t_last"] >= 0.0:
                 self.controller.advance(t_n, q, dq, ref, t_n - state["t_last"])
             tau = np.asarray(self.controller.torque(t_n, q, dq, ref), dtype=float)
-            if not np.all(np.isfinite(tau)):
+            if not all(map(math.isfinite, tau.tolist())):
                 return fail(t_n, "the controller returned a NaN or infinite torque")
             if implicit is None:
                 mbs_.SetObjectParameter(tree, "jointForceVector", tau)

@@ -173,25 +173,27 @@ def build_soil(scenario: Scenario, config: RunConfig, params: ExcavatorParameter
     floor_local = ExcavatorModel(params).heel_local[:2] - ExcavatorModel(params).tip_local[:2]
     floor_local = floor_local / np.linalg.norm(floor_local)
 
+    floor_x, floor_y = float(floor_local[0]), float(floor_local[1])
+    resistance = cutting.EdgeResistance(material, params.bucket_width, gravity=params.gravity)
+    heel_breadth = ContactSettings().heel_breadth
+
     def cutting_resistance(edge, velocity, phi, depth, dt):
         last["since"] += dt
         if last["since"] < FEE_INTERVAL - 1e-9:
             return last["value"]
         last["since"] = 0.0
-        beta3 = phi[0] + phi[1] + phi[2]
+        beta3 = float(phi[0] + phi[1] + phi[2])
         c3, s3 = math.cos(beta3), math.sin(beta3)
-        blade = np.array([c3 * floor_local[0] - s3 * floor_local[1],
-                          s3 * floor_local[0] + c3 * floor_local[1]])
-        speed = math.hypot(velocity[0], velocity[1])
-        direction = velocity / speed if speed > 1e-6 else -blade
-        force = cutting.cutting_force_vector(direction, blade, depth, params.bucket_width,
-                                             material, gravity=params.gravity)
-        last["value"] = math.hypot(force[0], force[1])
+        bx, by = c3 * floor_x - s3 * floor_y, s3 * floor_x + c3 * floor_y    # the blade
+        vx, vy = float(velocity[0]), float(velocity[1])
+        speed = math.hypot(vx, vy)
+        ux, uy = (vx / speed, vy / speed) if speed > 1e-6 else (-bx, -by)
+        fx, fy = resistance.cutting_force(ux, uy, bx, by, float(depth))
+        last["value"] = math.hypot(fx, fy)
         return last["value"]
 
     def heel_bearing(depth):
-        return cutting.edge_bearing_pressure(depth, material, ContactSettings().heel_breadth,
-                                             params.gravity)
+        return resistance.bearing_pressure(depth, heel_breadth)
 
     return SoilCoupling(reduced, cut_surface, material, params.bucket_width,
                         reaction=config.soil_model, rock=rock,

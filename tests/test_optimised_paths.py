@@ -302,3 +302,27 @@ def test_unknown_contact_backend_is_rejected(shared_cache):
     cfg = RunConfig(mesh_overrides=COARSE_MESH, contact_backend="fortran")
     with pytest.raises(ValueError, match="contact_backend"):
         run_scenario(paper_scenario(1), cfg)
+
+
+def test_edge_resistance_equals_checked_functions():
+    # The coupling's per-step FEE and bearing (cutting.EdgeResistance, arguments checked once)
+    # against cutting_force_vector and edge_bearing_pressure, for random travel directions,
+    # blade directions and depths in sand and clay: the same compiled model behind both, so
+    # 1e-12 of the force scale; bad input still fails at construction, naming the field.
+    from fem_soil import cutting
+    from models.parameters import soil as soil_by_name
+    rng = np.random.default_rng(17)
+    for name in ("sand", "clay"):
+        material = soil_by_name(name)
+        fast = cutting.EdgeResistance(material, 0.35)
+        for _ in range(300):
+            u, b = rng.normal(size=2), rng.normal(size=2)
+            u, b = u / np.linalg.norm(u), b / np.linalg.norm(b)
+            depth = rng.uniform(-0.05, 0.5)
+            want = cutting.cutting_force_vector(u, b, depth, 0.35, material)
+            got = fast.cutting_force(u[0], u[1], b[0], b[1], depth)
+            assert np.abs(np.asarray(got) - want).max() <= 1e-12 * max(1.0, np.abs(want).max())
+            assert fast.bearing_pressure(depth, 0.05) == pytest.approx(
+                cutting.edge_bearing_pressure(depth, material, 0.05), rel=1e-12, abs=1e-9)
+    with pytest.raises(ValueError, match="width"):
+        cutting.EdgeResistance(soil_by_name("sand"), 0.0)
