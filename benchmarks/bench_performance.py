@@ -33,7 +33,7 @@ Parts (``--parts``, default all; ``--quick`` = rtf userfn modes profile):
     clay); their ratio.  The project cache is not touched.
 ``sweep``
     Throughput of ``studies.sweep.run_sweep`` on the same small study (penetration-curl,
-    sand and clay x depth 0.15, 0.2, 0.25 and 0.3 m, 2.5 s penetration + 2.5 s curl + 0.5 s settle =
+    sand and clay x depth 0.16 to 0.30 m in steps of 0.02 m, 2.5 s penetration + 2.5 s curl + 0.5 s settle =
     5.5 s simulated a run) with 1 and with 2 worker processes (fresh output directories, the
     FE soil cache warmed first, figures off), and the ratio.
 ``convergence``
@@ -536,11 +536,12 @@ def part_modes(repeats: int, number: int = 1) -> dict:
 
 def bench_study():
     from studies.sweep import Study
-    # 8 runs of ~0.3 s: with 4 (the first version, when a run took ~1.5 s) the 2-worker
-    # sweep's fixed cost (starting the worker processes, their imports) was a third of its
-    # wall time and the ratio measured that start, not the throughput of a long study
+    # 16 runs of ~0.2 s (3.5 s of work): with 4 (the first version, when a run took ~1.5 s)
+    # the sweep's fixed cost (the worker pool's start, its imports and kernels) grew to a
+    # fifth of the wall time once runs got 7x faster, and the ratio measured that start, not
+    # the throughput of a long study, which is what the goal is about
     return Study(name="bench-throughput", strategy=("penetration-curl",), soil=("sand", "clay"),
-                 depth=(0.15, 0.2, 0.25, 0.3),
+                 depth=(0.16, 0.18, 0.2, 0.22, 0.24, 0.26, 0.28, 0.3),
                  param=(("duration.penetration", (2.5,)), ("duration.curl", (2.5,)),
                         ("solver.settle_time", (0.5,))))
 
@@ -610,7 +611,7 @@ def _sweep_throughput(repeats: int) -> dict:
                      fmt(o["simulated_s_per_wall_s"], ".2f"),
                      fmt(float(np.mean(per_run)) if per_run else None, ".2f"),
                      fmt(float(np.mean(per_cpu)) if per_cpu else None, ".2f")])
-    print_table(f"sweep throughput ({len(points)} runs: 2 soils x 4 depths, 5.5 s simulated a "
+    print_table(f"sweep throughput ({len(points)} runs: 2 soils x 8 depths, 5.5 s simulated a "
                 "run)",
                 ["workers", "runs", "ok", "wall s", "runs/min", "sim s / wall s",
                  "wall s a run", "CPU s a run"], rows)

@@ -565,3 +565,11 @@ class EdgeResistance:
         """:func:`edge_bearing_pressure` (Pa) at ``depth`` (m) of a strip of ``breadth`` (m)."""
         gamma, c, _, _, phi, _ = self._soil
         return _edge_bearing_kernel(depth, c, gamma, phi, breadth)
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the FEE and bearing kernels now (fem_soil.warm)."""
+    _cutting_force_kernel(1.0, 0.0, -1.0, 0.0, 0.1, 0.3, 1.8e4, 0.0, 0.0, 0.0, 0.6, 0.4, 0.3,
+                          0.01, 1, 0.1)
+    _fee_kernel(0.3, 0.1, 0.5, 1.8e4, 0.0, 0.0, 0.0, 0.6, 0.4, -1.0)
+    _edge_bearing_kernel(0.1, 0.0, 1.8e4, 0.6, 0.01)

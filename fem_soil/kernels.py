@@ -409,3 +409,25 @@ def freeze_step(q, q_t, geometry, patch_xs, patch_ys, n_cells_x, phi_cells, resi
         surface_heights(x_nodes, h_nodes, ground_y, xs, row)
         heights[k, 0], heights[k, 1], heights[k, 2] = row[0], row[1], row[2]
         depth[k] = max(0.0, max(row[0], max(row[1], row[2])) - relative[k, 1])
+
+
+def warm_up() -> None:
+    """Call every kernel once on tiny inputs, so that numba compiles them (or loads them from
+    its cache) now rather than inside the first run (fem_soil.warm)."""
+    z2, z3, z32 = np.zeros(2), np.zeros(3), np.zeros((3, 2))
+    geometry = np.array([0.0, 0.0, 1.0, 1.0, 0.1, 0.0, 0.0, 0.0, -0.1, 0.0])
+    frozen, shapes, q = np.zeros((3, FROZEN_COLUMNS)), np.zeros((6, 1)), np.zeros(4)
+    cutting_edge_law(0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0)
+    unilateral_law(0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0)
+    contact_evaluate(q, q, geometry, frozen, shapes, np.zeros(4), np.zeros(5), 0.0, 0.0, True,
+                     np.zeros(4), z32.copy(), z32.copy(), z32.copy(), z3.copy(),
+                     np.zeros((4, 4)))
+    axis = np.array([0.0, 1.0])
+    cells, residual_cells = np.zeros((1, 4, 2)), np.zeros((1, 4, 16))
+    freeze_step(q, q, geometry, axis, axis, 1, cells, residual_cells, z32.copy(), 1e-8, False,
+                0.5, 1.0, axis, np.zeros(2), 0.0, 0.05, shapes.copy(), frozen.copy(),
+                z32.copy(), z32.copy(), z2.copy(), np.zeros((3, 2, 2)), np.zeros((3, 3)),
+                z3.copy())
+    accept_points(z3, z32, z3, z32, z32, z32, np.zeros((3, 2, 2)), axis, np.zeros(2), 1.0,
+                  z3.copy(), z32.copy())
+    cut_profile(axis, np.zeros(2), 1.0, 0.0, 0.0, 1.0, -1.0)

@@ -1138,9 +1138,10 @@ def _local_context():
 
 
 # imported once in the forkserver, so that each worker starts with them (what run_scenario
-# imports lazily; a missing one is skipped by multiprocessing)
+# imports lazily; a missing one is skipped by multiprocessing); fem_soil.warm loads the
+# compiled kernels, so that no worker loads them again on its first run
 _PRELOAD = ("studies.run", "controller.trajectory", "controller.factory", "models.dynamics",
-            "fem_soil.cache", "fem_soil.coupling")
+            "fem_soil.cache", "fem_soil.coupling", "fem_soil.warm")
 
 
 def _execute_local(points, workers, on_record):
