@@ -55,11 +55,10 @@ from fem_soil import contact, kernels
 
 REACTION_MODELS = ("combined", "fee", "elastic")
 # where the contact law runs inside Newton: "python" (default: the force and analytic-Jacobian
-# user functions below) or "symbolic" (C++ expression trees, fem_soil.symbolic_contact, tested
-# equal to it).  Measured (benchmarks/bench_performance.py, userfn): 526 us a step symbolic
-# against 447 us Python - the symbolic law saves the Python calls inside Newton, but Exudyn
-# differentiates its three connectors numerically (~120 us a step with the Jacobian renewed
-# every step) - so the Python path stays the default.
+# user functions below, whose arithmetic is the compiled fem_soil.kernels) or "symbolic" (C++
+# expression trees, fem_soil.symbolic_contact, tested equal to it).  Measured
+# (benchmarks/bench_performance.py, userfn, h = 1 ms): 286 us a step symbolic against 108 us -
+# Exudyn differentiates the symbolic connectors numerically - so "python" stays the default.
 CONTACT_BACKENDS = ("python", "symbolic")
 SURFACE_EVERY = 0.05    # s between stored snapshots of the cut surface
 # columns of the kernel's frozen array that the Python side fills

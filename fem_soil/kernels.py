@@ -1,12 +1,22 @@
-"""Compiled (numba) kernels of the bucket-soil contact that run inside Newton (issue 7).
+"""Compiled (numba) kernels of the bucket-soil coupling that run in every solver step (issue 7).
 
 Exudyn calls the coupling's force and Jacobian user functions 3-4 times a step, and calling a
 Python user function costs Exudyn itself well under 1 us (benchmarks/bench_performance.py,
-``limits``): the time went into the law's Python arithmetic (~110 us a step at h = 4 ms).  The
-same arithmetic compiled with numba (LLVM, ``cache=True``: compiled once per machine, kept in
-``__pycache__``) costs a few microseconds.  What is computed is fem_soil.contact's laws at the
-coupling's three bucket points; SoilCoupling._evaluate_reference is the same thing written
-with the numpy laws, and tests/test_optimised_paths.py checks one against the other.
+``userfn``, third table): the time went into the Python arithmetic (~110 us a step at h = 4 ms
+for the contact law alone).  The same arithmetic compiled with numba (LLVM, ``cache=True``:
+compiled once per machine, kept in ``__pycache__``) costs about a microsecond a call.
+
+- :func:`contact_evaluate`: fem_soil.contact's laws (:func:`cutting_edge_law`,
+  :func:`unilateral_law`) at the three bucket points, generalized forces and Jacobian;
+- :func:`freeze_step`: the per-step frozen data (kinematics, patch shapes and compliances,
+  stiffness, anchors, depth of cut);
+- :func:`accept_points`, :func:`cut_profile`: the step's acceptance (elastic deformations,
+  the cut of the surface).
+
+Each has a plain numpy counterpart that tests/test_optimised_paths.py checks it against
+(SoilCoupling._evaluate_reference, ReducedSoil.shape_and_residual, CutSurface's analytic
+tests).  The Python side (fem_soil.coupling) keeps the soil resistances (FEE and bearing
+callbacks) and the bookkeeping.
 
 Data layout (all float64, filled by fem_soil.coupling once per step):
 

@@ -326,3 +326,40 @@ def test_edge_resistance_equals_checked_functions():
                 cutting.edge_bearing_pressure(depth, material, 0.05), rel=1e-12, abs=1e-9)
     with pytest.raises(ValueError, match="width"):
         cutting.EdgeResistance(soil_by_name("sand"), 0.0)
+
+
+def test_compiled_accept_equals_plain_rule():
+    # kernels.accept_points against the acceptance rule written plainly (fem_soil.coupling's
+    # docstring): unloaded points keep no deformation, slipping ones -C F and a cut along their
+    # path (CutSurface.cut on a copy, itself checked against exact areas in test_cutting),
+    # sticking ones delta_n + (r - r_n).  Random states with all three cases; the same
+    # arithmetic: 1e-15 m, and the surfaces equal to 1e-15 m.
+    from fem_soil.surface import CutSurface
+    rng = np.random.default_rng(23)
+    cases = set()
+    for _ in range(200):
+        surface = CutSurface(x_min=0.0, x_max=2.0, dx=0.01, ground_y=0.0, width=0.35)
+        surface.cut((0.3, -0.05), (1.7, -0.1))
+        plain = surface.copy()
+        f_max = rng.choice([0.0, 1e3, 5e3], size=3)
+        forces = rng.normal(size=(3, 2)) * 2e3 * (rng.random((3, 1)) > 0.2)
+        slipping = (rng.random(3) > 0.5).astype(float)
+        r_n = np.c_[rng.uniform(0.2, 1.8, 3), rng.uniform(-0.3, 0.0, 3)]
+        r = r_n + rng.normal(size=(3, 2)) * 0.01
+        deltas_n = rng.normal(size=(3, 2)) * 1e-3
+        C = np.array([A @ A.T for A in rng.normal(size=(3, 2, 2)) * 1e-4])
+        areas, deltas = np.empty(3), np.empty((3, 2))
+        kernels.accept_points(f_max, forces, slipping, r, r_n, deltas_n, C, surface.x,
+                              surface.h, surface.dx, areas, deltas)
+        for k in range(3):
+            if f_max[k] <= 0.0 or not np.any(forces[k]):
+                want, volume, case = np.zeros(2), 0.0, "unloaded"
+            elif slipping[k]:
+                want, volume, case = -(C[k] @ forces[k]), plain.cut(r_n[k], r[k]), "slip"
+            else:
+                want, volume, case = deltas_n[k] + r[k] - r_n[k], 0.0, "stick"
+            cases.add(case)
+            assert np.abs(deltas[k] - want).max() <= 1e-15
+            assert surface.width * areas[k] == pytest.approx(volume, rel=1e-12, abs=1e-15)
+        assert np.abs(surface.h - plain.h).max() <= 1e-15
+    assert cases == {"unloaded", "slip", "stick"}
