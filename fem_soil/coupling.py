@@ -132,6 +132,7 @@ class SoilCoupling:
     # ------------------------------------------------------------------ Exudyn construction
     def build(self, mbs, handles, model):
         """Add the modal soil body (sharing the links' node) to ``mbs``."""
+        kernels.warm_up()          # compiled now, not inside the first run's timed solve
         p = model.params
         n = self.n_modes
         self._lengths = p.lengths

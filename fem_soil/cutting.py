@@ -544,6 +544,7 @@ class EdgeResistance:
         cutting_force_vector((1.0, 0.0), (-1.0, 0.0), 0.1, width, soil, gravity=gravity,
                              blade_length=blade_length, edge_thickness=edge_thickness,
                              interior_side=interior_side, blend_angle=blend_angle)
+        warm_up()
         self._soil = (soil.unit_weight(gravity), soil.cohesion, soil.adhesion, soil.surcharge,
                       soil.friction_angle, soil.soil_tool_friction_angle)
         self._edge = (float(blade_length), float(edge_thickness), int(interior_side),
@@ -567,8 +568,15 @@ class EdgeResistance:
         return _edge_bearing_kernel(depth, c, gamma, phi, breadth)
 
 
+_WARM = []     # [True] once warm_up has run in this process
+
+
 def warm_up() -> None:
-    """Compile (or load from numba's cache) the FEE and bearing kernels now (fem_soil.warm)."""
+    """Compile (or load from numba's cache) the FEE and bearing kernels now, not inside a
+    timed solve (EdgeResistance, fem_soil.warm); once per process."""
+    if _WARM:
+        return
+    _WARM.append(True)
     _cutting_force_kernel(1.0, 0.0, -1.0, 0.0, 0.1, 0.3, 1.8e4, 0.0, 0.0, 0.0, 0.6, 0.4, 0.3,
                           0.01, 1, 0.1)
     _fee_kernel(0.3, 0.1, 0.5, 1.8e4, 0.0, 0.0, 0.0, 0.6, 0.4, -1.0)

@@ -421,9 +421,17 @@ def freeze_step(q, q_t, geometry, patch_xs, patch_ys, n_cells_x, phi_cells, resi
         depth[k] = max(0.0, max(row[0], max(row[1], row[2])) - relative[k, 1])
 
 
+_WARM = []     # [True] once warm_up has run in this process
+
+
 def warm_up() -> None:
     """Call every kernel once on tiny inputs, so that numba compiles them (or loads them from
-    its cache) now rather than inside the first run (fem_soil.warm)."""
+    its cache) now rather than inside the first run's timed solve (SoilCoupling.build,
+    fem_soil.warm).  Once per process; ~5 s the first time on a machine, ~0.3 s from the
+    cache."""
+    if _WARM:
+        return
+    _WARM.append(True)
     z2, z3, z32 = np.zeros(2), np.zeros(3), np.zeros((3, 2))
     geometry = np.array([0.0, 0.0, 1.0, 1.0, 0.1, 0.0, 0.0, 0.0, -0.1, 0.0])
     frozen, shapes, q = np.zeros((3, FROZEN_COLUMNS)), np.zeros((6, 1)), np.zeros(4)
