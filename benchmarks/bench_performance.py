@@ -297,14 +297,16 @@ class ConstantTorqueController:
         return dict(u=self.tau.copy())
 
 
-def _bare_links(number: int, callbacks: bool, step_size: float = 1e-3):
-    """Links alone in Exudyn with the Simulation's solver settings, a constant torque set once
-    and (optionally) empty Pre/PostStep functions.  Returns (solver wall s, n_steps)."""
+def _links_system(number: int, step_size: float, hold: str = "auto"):
+    """The links alone in a fresh Exudyn system at the start pose of scenario ``number``, with
+    the gravity torques of that pose set once as constant joint torques.  Returns (the
+    Simulation whose solver settings a run would use, n_steps, the system container that owns
+    mbs (keep it while mbs is used), mbs, handles)."""
     params = ExcavatorParameters()
     trajectory = build_trajectory(paper_scenario(number), params)
-    settings = SolverSettings(step_size=step_size)
     sim = Simulation("bare", ExcavatorModel(params), ConstantTorqueController(params),
-                     trajectory, solver=settings)
+                     trajectory, solver=SolverSettings(step_size=step_size,
+                                                       controller_hold=hold))
     n_steps = max(1, int(round(sim.end_time / step_size)))
     q0, dq0, _ = trajectory.evaluate(0.0)
     sc = exu.SystemContainer()
@@ -312,15 +314,27 @@ def _bare_links(number: int, callbacks: bool, step_size: float = 1e-3):
     handles = ExcavatorModel(params).build(mbs, q0, dq0)
     tau = dynamics.gravity_torques(np.asarray(q0, float), params)
     mbs.SetObjectParameter(handles.tree, "jointForceVector", [float(x) for x in tau])
-    if callbacks:
-        mbs.SetPreStepUserFunction(lambda mbs_, t: True)
-        mbs.SetPostStepUserFunction(lambda mbs_, t: True)
+    return sim, n_steps, sc, mbs, handles
+
+
+def _solve(sim, n_steps, mbs) -> float:
+    """Assemble and solve with the Simulation's settings; returns the solver wall time (s)."""
     mbs.Assemble()
     ss = sim._settings(n_steps)      # exactly the solver settings a Simulation run uses
     t0 = time.perf_counter()
     with quiet_stdout():
         mbs.SolveDynamic(ss)
-    return time.perf_counter() - t0, n_steps
+    return time.perf_counter() - t0
+
+
+def _bare_links(number: int, callbacks: bool, step_size: float = 1e-3):
+    """Links alone in Exudyn with the Simulation's solver settings, a constant torque set once
+    and (optionally) empty Pre/PostStep functions.  Returns (solver wall s, n_steps)."""
+    sim, n_steps, _container, mbs, _ = _links_system(number, step_size)
+    if callbacks:
+        mbs.SetPreStepUserFunction(lambda mbs_, t: True)
+        mbs.SetPostStepUserFunction(lambda mbs_, t: True)
+    return _solve(sim, n_steps, mbs), n_steps
 
 
 def _modal_callbacks(number: int, user_functions: bool, step_size: float = 4e-3):
@@ -330,18 +344,7 @@ def _modal_callbacks(number: int, user_functions: bool, step_size: float = 4e-3)
     functions that return zeros, at the default step.  Returns (solver wall s, n_steps,
     force calls a step, Jacobian calls a step)."""
     import exudyn.itemInterface as eii
-    params = ExcavatorParameters()
-    trajectory = build_trajectory(paper_scenario(number), params)
-    sim = Simulation("bare", ExcavatorModel(params), ConstantTorqueController(params),
-                     trajectory, solver=SolverSettings(step_size=step_size,
-                                                       controller_hold="zoh"))
-    n_steps = max(1, int(round(sim.end_time / step_size)))
-    q0, dq0, _ = trajectory.evaluate(0.0)
-    sc = exu.SystemContainer()
-    mbs = sc.AddSystem()
-    handles = ExcavatorModel(params).build(mbs, q0, dq0)
-    tau = dynamics.gravity_torques(np.asarray(q0, float), params)
-    mbs.SetObjectParameter(handles.tree, "jointForceVector", [float(x) for x in tau])
+    sim, n_steps, _container, mbs, handles = _links_system(number, step_size, hold="zoh")
     n, size = 10, 13
     modal = mbs.AddNode(eii.NodeGenericODE2(referenceCoordinates=[0.0] * n,
                                             initialCoordinates=[0.0] * n,
@@ -365,11 +368,8 @@ def _modal_callbacks(number: int, user_functions: bool, step_size: float = 4e-3)
     mbs.AddObject(eii.ObjectGenericODE2(nodeNumbers=[handles.node, modal], massMatrix=mass,
                                         stiffnessMatrix=stiffness, dampingMatrix=0 * mass,
                                         **extra))
-    mbs.Assemble()
-    t0 = time.perf_counter()
-    with quiet_stdout():
-        mbs.SolveDynamic(sim._settings(n_steps))
-    return time.perf_counter() - t0, n_steps, calls[0] / n_steps, calls[1] / n_steps
+    seconds = _solve(sim, n_steps, mbs)
+    return seconds, n_steps, calls[0] / n_steps, calls[1] / n_steps
 
 
 def _free_air(number: int, controller: str):

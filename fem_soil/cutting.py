@@ -148,18 +148,6 @@ def _beta_max(rake_angle: float, phi: float, delta: float) -> float:
     return math.pi - rake_angle - phi - delta
 
 
-def _passive(beta, alpha, phi, delta, weights):
-    """P / w = sum weights * (N_gamma, N_c, N_a, N_q) on a beta array (N/m)."""
-    wg, wc, wa, wq = weights
-    cot_a = 1.0 / math.tan(alpha)
-    cot_b = 1.0 / np.tan(beta)
-    cot_bp = 1.0 / np.tan(beta + phi)
-    d = math.cos(alpha + delta) + math.sin(alpha + delta) * cot_bp
-    wedge = cot_a + cot_b
-    return (0.5 * wg * wedge + wc * (1.0 + cot_b * cot_bp) + wa * (1.0 - cot_a * cot_bp)
-            + wq * wedge) / d
-
-
 def critical_failure_angle(rake_angle: float, phi: float, delta: float, gamma_d2: float = 1.0,
                            c_d: float = 0.0, ca_d: float = 0.0, q_d: float = 0.0,
                            method: str = "grid") -> float:
@@ -170,7 +158,7 @@ def critical_failure_angle(rake_angle: float, phi: float, delta: float, gamma_d2
     the FEE coefficients gamma d^2, c d, c_a d and q d (N/m); only their ratios matter, so the
     default (1, 0, 0, 0) gives the critical angle of N_gamma alone.
 
-    ``method="grid"`` (default, vectorised, ~0.1 ms): a grid in s = sqrt(beta / beta_max) (dense
+    ``method="grid"`` (default, compiled, ~10 us): a grid in s = sqrt(beta / beta_max) (dense
     near beta = 0, where the cohesion term is steep) refined six times around the best point,
     final spacing in beta below 1e-6 rad.  ``method="scipy"``: scipy.optimize.minimize_scalar
     (bounded, xatol 1e-10) on the same function.
@@ -183,10 +171,10 @@ def critical_failure_angle(rake_angle: float, phi: float, delta: float, gamma_d2
     if bmax <= 0.0:
         raise ValueError(f"rake_angle = {alpha:g} rad: alpha + phi + delta = "
                          f"{alpha + phi + delta:g} rad >= pi, no admissible failure wedge")
-    weights = (gamma_d2, c_d, ca_d, q_d)
+    weights = (float(gamma_d2), float(c_d), float(ca_d), float(q_d))
     if method == "scipy":
         from scipy.optimize import minimize_scalar
-        res = minimize_scalar(lambda b: float(_passive(np.array(b), alpha, phi, delta, weights)),
+        res = minimize_scalar(lambda b: _passive_at(float(b), alpha, phi, delta, *weights),
                               bounds=(1e-9 * bmax, bmax * (1 - 1e-9)), method="bounded",
                               options=dict(xatol=1e-10))
         return float(res.x)
@@ -199,7 +187,7 @@ def critical_failure_angle(rake_angle: float, phi: float, delta: float, gamma_d2
 
 @njit(cache=True)
 def _passive_at(beta, alpha, phi, delta, wg, wc, wa, wq):
-    """:func:`_passive` for one beta (compiled)."""
+    """P / w = sum of the weights times (N_gamma, N_c, N_a, N_q) at one beta (N/m)."""
     cot_a = 1.0 / math.tan(alpha)
     cot_b = 1.0 / math.tan(beta)
     cot_bp = 1.0 / math.tan(beta + phi)
