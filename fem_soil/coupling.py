@@ -244,7 +244,8 @@ class SoilCoupling:
         return self._jacobian if want_jacobian else pen
 
     def _info(self, rock_pen):
-        """The kernel's last per-point outputs as the dict that :meth:`_accept` reads."""
+        """The kernel's last per-point outputs as a dict (the form :meth:`_evaluate_reference`
+        returns, for the comparison in tests/test_optimised_paths.py)."""
         return dict(forces=[tuple(f) for f in self._forces.tolist()],
                     soil_forces=[tuple(f) for f in self._soil_forces.tolist()],
                     r=[tuple(r) for r in self._relative.tolist()],

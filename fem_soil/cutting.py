@@ -158,7 +158,7 @@ def critical_failure_angle(rake_angle: float, phi: float, delta: float, gamma_d2
     the FEE coefficients gamma d^2, c d, c_a d and q d (N/m); only their ratios matter, so the
     default (1, 0, 0, 0) gives the critical angle of N_gamma alone.
 
-    ``method="grid"`` (default, compiled, ~10 us): a grid in s = sqrt(beta / beta_max) (dense
+    ``method="grid"`` (default, compiled, ~6 us a call): a grid in s = sqrt(beta / beta_max) (dense
     near beta = 0, where the cohesion term is steep) refined six times around the best point,
     final spacing in beta below 1e-6 rad.  ``method="scipy"``: scipy.optimize.minimize_scalar
     (bounded, xatol 1e-10) on the same function.
@@ -200,8 +200,8 @@ def _passive_at(beta, alpha, phi, delta, wg, wc, wa, wq):
 @njit(cache=True)
 def _critical_beta_grid(alpha, phi, delta, wg, wc, wa, wq, bmax, n_grid, n_levels, n_refine):
     """The grid search of :func:`critical_failure_angle` (compiled: the coupling evaluates the
-    FEE every 10 ms of cutting, and the numpy version cost ~60 us a call).  A grid in
-    s = sqrt(beta / beta_max) with ``n_grid`` points, refined ``n_levels`` times with
+    FEE every 10 ms of cutting, and the numpy version cost ~0.2 ms a call, profiled).  A grid
+    in s = sqrt(beta / beta_max) with ``n_grid`` points, refined ``n_levels`` times with
     ``n_refine`` points around the best one; returns beta (rad)."""
     best, f_best = 0.0, np.inf
     for i in range(n_grid):

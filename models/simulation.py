@@ -276,8 +276,9 @@ class Simulation:
         # The reference is evaluated ahead, for REFERENCE_AHEAD steps at once (evaluate_many:
         # ~20 us a step of per-call numpy overhead saved), on the times t_n + j h; a re-planned
         # reference or a time off that grid (after a retried, shortened step) starts a new
-        # block at t_n.
-        ahead = dict(ref=None, t=np.empty(0), table=None, next=0, blocks=0)
+        # block at t_n.  A matched time is within 1e-9 h of t_n (the solver adds h up, the
+        # block multiplies): the reference differs from evaluate(t_n) by ~1e-12 of its rate.
+        ahead = dict(ref=None, t=np.empty(0), table=None, next=0)
 
         def reference_at(ref_obj, t_n):
             j = ahead["next"]
@@ -285,14 +286,12 @@ class Simulation:
                     or abs(ahead["t"][j] - t_n) > 1e-9 * h:
                 if not hasattr(ref_obj, "evaluate_many"):
                     return ref_obj.evaluate(t_n)
-                ahead.update(ref=ref_obj, t=t_n + np.arange(REFERENCE_AHEAD) * h, next=0,
-                             blocks=ahead["blocks"] + 1)
+                ahead.update(ref=ref_obj, t=t_n + np.arange(REFERENCE_AHEAD) * h, next=0)
                 ahead["table"] = ref_obj.evaluate_many(ahead["t"])
                 j = 0
             ahead["next"] = j + 1
             table = ahead["table"]
             return table[0][j], table[1][j], table[2][j]
-        self._reference_blocks = ahead       # for tests and benchmarks: how often it restarted
 
         def sample(t_n):
             q = np.asarray(mbs.GetNodeOutput(node, coords)) + offsets
