@@ -273,7 +273,12 @@ class JointTrajectory:
         n = len(ts)
         q, dq, ddq = np.tile(self._q_after, (n, 1)), np.zeros((n, 3)), np.zeros((n, 3))
         q[ts < self.t_start] = self._q_before
-        for seg in self._segs:
+        if n == 0:
+            return q, dq, ddq
+        # only the segments that overlap [min ts, max ts] (the Simulation asks for short blocks)
+        first = max(self._index(float(ts.min())), 0)
+        last = max(self._index(float(ts.max())), 0)
+        for seg in self._segs[first:last + 1]:
             m = (ts >= seg.t0) & (ts < seg.t1)
             if m.any():
                 q[m], dq[m], ddq[m] = seg.eval(ts[m])

@@ -61,9 +61,8 @@ REACTION_MODELS = ("combined", "fee", "elastic")
 # Exudyn differentiates the symbolic connectors numerically - so "python" stays the default.
 CONTACT_BACKENDS = ("python", "symbolic")
 SURFACE_EVERY = 0.05    # s between stored snapshots of the cut surface
-# columns of the kernel's frozen array that the Python side fills
-_F_MAX, _SURFACE_Y, _K_ROCK, _C_ROCK = (kernels.COLUMN[name] for name in
-                                        ("f_max", "surface_y", "k_rock", "c_rock"))
+# the column of the kernel's frozen array that the Python side fills
+_F_MAX = kernels.COLUMN["f_max"]
 _UP = np.array([0.0, 1.0])
 
 
@@ -121,11 +120,11 @@ class SoilCoupling:
         self._failure = None
         self._frozen = None
         self._last = None
-        self._delta = np.zeros((3, 2))     # m: elastic soil deformation at each point
         self._v_filtered = np.zeros(2)
         self._t_last = None
         self._ltg = None                 # global indices of (phi, eta), after Assemble
         self._kernel_args = None         # contact kernel inputs after (q, q_t), per step
+        self._force_args = None          # the same with the residual's flags and outputs
         self.modal_history = []          # (t, eta) of every accepted step, for VTK export
         self.surface_history = []        # (t, heights) every SURFACE_EVERY s, for animation
 
@@ -149,8 +148,9 @@ class SoilCoupling:
         # the compiled kernel's constant inputs and output buffers (fem_soil.kernels)
         self._geometry = np.array([self._pivot_x, self._pivot_y, *p.lengths[:2],
                                    *[c for xy in self._local_xy for c in xy]], dtype=float)
-        self._rock_data = np.zeros(4) if self.rock is None else np.array(
-            [1.0, *self._rock_center, self._rock_radius])
+        self._rock_data = np.zeros(6) if self.rock is None else np.array(
+            [1.0, *self._rock_center, self._rock_radius, self.rock.stiffness,
+             self.rock.damping], dtype=float)
         s = self.settings
         self._constants = np.array([1.0 if self.reaction == "elastic" else 0.0,
                                     s.elastic_damping, s.soil_friction, s.friction_v_reg,
@@ -162,6 +162,7 @@ class SoilCoupling:
         self._patch = self.reduced.patch_tables
         self._kernel_out = (self._gen, self._forces, self._soil_forces, self._relative,
                             self._slipping, self._jacobian)
+        self._make_buffers()
         self.modal_node = mbs.AddNode(eii.NodeGenericODE2(
             referenceCoordinates=[0.0] * n, initialCoordinates=[0.0] * n,
             initialCoordinates_t=[0.0] * n, numberOfODE2Coordinates=n))
@@ -320,12 +321,11 @@ class SoilCoupling:
         return force, k_r, k_v, slipping, soil_force
 
     def _force_uf(self, mbs, t, item, q, q_t):
-        args = self._kernel_args           # the kernel's inputs after (q, q_t), set per step
+        args = self._force_args            # the kernel's arguments after (q, q_t), per step
         if args is None:
             return np.zeros(self._size)
         # Exudyn passes lists: as arrays, the kernel reads them without numba's list reflection
-        kernels.contact_evaluate(np.asarray(q), np.asarray(q_t), *args, 0.0, 0.0, False,
-                                 *self._kernel_out)
+        kernels.contact_evaluate(np.asarray(q), np.asarray(q_t), *args)
         return self._gen                          # Exudyn copies it
 
     def _jacobian_uf(self, mbs, t, item, q, q_t, f_ode2, f_ode2_t):
@@ -350,86 +350,96 @@ class SoilCoupling:
                 data.GetODE2Coordinates_t(current)[self._ltg])
 
     def pre_step(self, t, q_joint, dq_joint):
-        """Accept the last step (elastic states, failed soil) and freeze data for the next."""
+        """Accept the last step (elastic states, failed soil) and freeze data for the next:
+        one compiled call (fem_soil.kernels.soil_pre_step) that writes the next step's data
+        into the other of two buffers, then the resistances f_max (the FEE and bearing
+        callbacks) and the bookkeeping."""
         q, q_t = self._state()
-        if self._frozen is not None:
-            self._accept(self._run_kernel(q, q_t, 0.0, 0.0, False))
-            self._accepted_f_max = sum(self._frozen["f_max"].tolist())
+        accept = self._frozen is not None
+        old, new = self._buffers[self._flip], self._buffers[1 - self._flip]
+        self._flip = 1 - self._flip
+        rock_pen = kernels.soil_pre_step(q, q_t, accept, *self._static_args, *old["accept_in"],
+                                         *self._kernel_out, *new["freeze_out"])
         dt = 0.0 if self._t_last is None else t - self._t_last
         self._t_last = t
-        self.modal_history.append((t, q[3:].copy()))
+        if accept:
+            self._accepted(rock_pen, old, new["areas"])
+        self.modal_history.append((t, q[3:]))          # q is a fresh array each step
         if not self.surface_history or t - self.surface_history[-1][0] >= SURFACE_EVERY - 1e-9:
             self.surface_history.append((t, self.surface.h.copy()))
-        self._freeze(q, q_t, dt)
+        self._resist(new, q, dt)
+        self._frozen = new
+        self._kernel_args, self._force_args = new["kernel_args"], new["force_args"]
+        if self._compiled is not None:
+            for k, point in enumerate(self._compiled):
+                point.set_frozen(new["array"][k], new["shapes"][2 * k:2 * k + 2])
 
-    def _accept(self, rock_pen):
-        """Accept the step whose end state the kernel just evaluated (its outputs are in the
-        coupling's buffers): the forces for the log, the rock check, and for the plastic
-        models the elastic deformations and the cut (fem_soil.kernels.accept_points)."""
-        self._last = dict(forces=self._forces.copy(), rock_pen=float(rock_pen))
+    def _accepted(self, rock_pen, old, areas):
+        """Bookkeeping of the step just accepted: the forces for the log, the resistance that
+        bounded them, the rock check and the volumes the cut removed."""
+        forces = self._forces
+        self._last = dict(forces=forces.copy(), rock_pen=float(rock_pen))
+        self._accepted_f_max = sum(old["f_max"].tolist())
         if rock_pen > self.settings.max_rock_penetration:
             self._failure = (f"bucket tip penetrated the rock by {1e3 * rock_pen:.1f} mm "
                              f"(bound {1e3 * self.settings.max_rock_penetration:.0f} mm)")
-        if self.reaction == "elastic":
-            return
-        fz = self._frozen
-        areas, delta = np.empty(3), np.empty((3, 2))
-        surface = self.surface
-        kernels.accept_points(fz["f_max"], self._soil_forces, self._slipping, self._relative,
-                              fz["relative"], fz["deltas"], fz["compliance"], surface.x,
-                              surface.h, surface.dx, areas, delta)
-        if areas.any():
-            volumes = surface.width * areas
-            self.removed_volume += volumes[0]           # the edge's cut goes into the bucket
-            self.collected_volume = min(self.capacity, self.collected_volume + volumes[0])
-            self.displaced_volume += volumes[1] + volumes[2]   # pushed aside by the back
-        self._delta = delta
+        a0, a1, a2 = areas.tolist()
+        if a0 or a1 or a2:
+            width = self.surface.width
+            self.removed_volume += width * a0           # the edge's cut goes into the bucket
+            self.collected_volume = min(self.capacity, self.collected_volume + width * a0)
+            self.displaced_volume += width * (a1 + a2)  # pushed aside by the back
 
-    def _freeze(self, q, q_t, dt=0.0):
-        """Freeze the next step's contact data at the accepted state (q, q_t) (see the module
-        docstring): the compiled part (fem_soil.kernels.freeze_step: kinematics, patch
-        shapes and compliances, stiffness, anchors, depth of cut), then the resistances f_max
-        (the FEE and bearing callbacks) and the elastic model's surface."""
+    def _resist(self, fz, q, dt):
+        """The new step's soil resistances f_max (N) at the three points: the FEE at the edge,
+        the bearing capacity under the outer surface; and the edge's filtered direction."""
         s = self.settings
-        fz = dict(shapes=np.empty((6, self.n_modes)),
-                  array=np.zeros((3, kernels.FROZEN_COLUMNS)), relative=np.empty((3, 2)),
-                  deltas=self._delta if self._frozen is not None else np.zeros((3, 2)),
-                  compliance=np.empty((3, 2, 2)), displacement=np.empty((3, 2)),
-                  depth=np.empty(3), f_max=np.zeros(3))
-        v, heights = np.empty(2), np.empty((3, 3))
-        surface = self.surface
-        kernels.freeze_step(q, q_t, self._geometry, *self._patch, fz["deltas"],
-                            1.0 / s.penalty, self.reaction == "fee", s.contact_damping_ratio,
-                            s.bucket_mass, surface.x, surface.h, surface.ground_y,
-                            s.cut_lookahead, fz["shapes"], fz["array"], fz["relative"],
-                            fz["displacement"], v, fz["compliance"], heights, fz["depth"])
+        v = fz["edge_velocity"]
         a = min(1.0, dt / s.direction_time)
         vf = self._v_filtered
         vf[0] += a * (v[0] - vf[0])
         vf[1] += a * (v[1] - vf[1])
-        depth, f_max = fz["depth"].tolist(), fz["f_max"]
-        array = fz["array"]
+        f_max = fz["f_max"]
+        f_max[:] = 0.0
         if self.reaction != "elastic":
-            if depth[0] > 0.0 and self.cutting_force is not None:
-                f_max[0] = self.cutting_force(fz["relative"][0], vf.copy(), q[:3], depth[0],
-                                              dt)
+            d0, d1, d2 = fz["depth"].tolist()
+            if d0 > 0.0 and self.cutting_force is not None:
+                f_max[0] = self.cutting_force(fz["relative"][0], vf.copy(), q[:3], d0, dt)
             if self.bearing_pressure is not None:
-                for k in (1, 2):
-                    if depth[k] > 0.0:
-                        f_max[k] = self.bearing_pressure(depth[k]) * self.width \
-                            * s.heel_breadth
-            array[:, _F_MAX] = f_max
-            array[:, _SURFACE_Y] = heights[:, 1]                      # height(r[0])
-        else:
-            array[:, _SURFACE_Y] = self.surface.initial_height
-        if self.rock is not None:
-            array[0, _K_ROCK], array[0, _C_ROCK] = self.rock.stiffness, self.rock.damping
-        self._frozen = fz
-        self._kernel_args = (self._geometry, array, fz["shapes"], self._rock_data,
-                             self._constants)
-        if self._compiled is not None:
-            for k, point in enumerate(self._compiled):
-                point.set_frozen(array[k], fz["shapes"][2 * k:2 * k + 2])
+                breadth = self.width * s.heel_breadth
+                if d1 > 0.0:
+                    f_max[1] = self.bearing_pressure(d1) * breadth
+                if d2 > 0.0:
+                    f_max[2] = self.bearing_pressure(d2) * breadth
+        fz["array"][:, _F_MAX] = f_max
+
+    def _make_buffers(self):
+        """The two sets of per-step arrays that pre_step alternates between (the step being
+        accepted reads one while the next step's data are written into the other), and the
+        compiled update's constant arguments."""
+        s, surface, n = self.settings, self.surface, self.n_modes
+        self._static_args = (self.reaction != "elastic", self._geometry, self._rock_data,
+                             self._constants, *self._patch, 1.0 / s.penalty,
+                             self.reaction == "fee", s.contact_damping_ratio, s.bucket_mass,
+                             surface.x, surface.h, surface.dx, surface.ground_y,
+                             s.cut_lookahead, float(surface.initial_height))
+        self._buffers = []
+        for _ in range(2):
+            fz = dict(shapes=np.zeros((6, n)), array=np.zeros((3, kernels.FROZEN_COLUMNS)),
+                      relative=np.zeros((3, 2)), deltas=np.zeros((3, 2)),
+                      displacement=np.zeros((3, 2)), edge_velocity=np.zeros(2),
+                      compliance=np.zeros((3, 2, 2)), heights=np.zeros((3, 3)),
+                      depth=np.zeros(3), f_max=np.zeros(3), areas=np.zeros(3))
+            fz["accept_in"] = (fz["array"], fz["shapes"], fz["relative"], fz["deltas"],
+                               fz["compliance"], fz["f_max"])
+            fz["freeze_out"] = (fz["areas"], fz["shapes"], fz["array"], fz["relative"],
+                                fz["deltas"], fz["displacement"], fz["edge_velocity"],
+                                fz["compliance"], fz["heights"], fz["depth"])
+            fz["kernel_args"] = (self._geometry, fz["array"], fz["shapes"], self._rock_data,
+                                 self._constants)
+            fz["force_args"] = (*fz["kernel_args"], 0.0, 0.0, False, *self._kernel_out)
+            self._buffers.append(fz)
+        self._flip = 0
 
     def depth_of_cut(self, point) -> float:
         """Depth of a point below the intact surface within the look-ahead on both sides (m)."""

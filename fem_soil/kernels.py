@@ -442,10 +442,58 @@ def warm_up() -> None:
                      np.zeros((4, 4)))
     axis = np.array([0.0, 1.0])
     cells, residual_cells = np.zeros((1, 4, 2)), np.zeros((1, 4, 16))
-    freeze_step(q, q, geometry, axis, axis, 1, cells, residual_cells, z32.copy(), 1e-8, False,
-                0.5, 1.0, axis, np.zeros(2), 0.0, 0.05, shapes.copy(), frozen.copy(),
-                z32.copy(), z32.copy(), z2.copy(), np.zeros((3, 2, 2)), np.zeros((3, 3)),
-                z3.copy())
+    soil_pre_step(q, q, True, True, geometry, np.zeros(6), np.zeros(5), axis, axis, 1, cells,
+                  residual_cells, 1e-8, False, 0.5, 1.0, axis, np.zeros(2), 1.0, 0.0, 0.05,
+                  0.0, frozen, shapes, z32.copy(), z32.copy(), np.zeros((3, 2, 2)), z3.copy(),
+                  np.zeros(4), z32.copy(), z32.copy(), z32.copy(), z3.copy(),
+                  np.zeros((4, 4)), z3.copy(), shapes.copy(), frozen.copy(), z32.copy(),
+                  z32.copy(), z32.copy(), z2.copy(), np.zeros((3, 2, 2)), np.zeros((3, 3)),
+                  z3.copy())
     accept_points(z3, z32, z3, z32, z32, z32, np.zeros((3, 2, 2)), axis, np.zeros(2), 1.0,
                   z3.copy(), z32.copy())
     cut_profile(axis, np.zeros(2), 1.0, 0.0, 0.0, 1.0, -1.0)
+
+
+@njit(cache=True)
+def soil_pre_step(q, q_t, accept, plastic, geometry, rock, constants, patch_xs, patch_ys,
+                  n_cells_x, phi_cells, residual_cells, soft, rigid_plastic, damping_ratio,
+                  bucket_mass, x_nodes, h_nodes, dx, ground_y, lookahead, elastic_surface_y,
+                  old_frozen, old_shapes, old_relative, old_deltas, old_compliance, f_max,
+                  gen, forces, soil_forces, relative, slipping, jacobian, areas,
+                  shapes, frozen, new_relative, deltas, displacement, edge_velocity,
+                  compliance, heights, depth):
+    """The coupling's whole per-step update at the accepted state (q, q_t), in one call
+    (fem_soil.coupling.SoilCoupling.pre_step): with ``accept``, the contact at that state on
+    the old frozen data (:func:`contact_evaluate`: forces, relative positions and slip flags
+    into the contact buffers) and, for the ``plastic`` models, its acceptance
+    (:func:`accept_points` with the old step's resistances ``f_max``: new deformations and the
+    cut); then the new frozen data (:func:`freeze_step`) from those deformations, with the
+    rock penalty and the surface height under each point filled in (``elastic_surface_y``,
+    the initial ground, for the elastic model).  The resistances f_max of the new step are
+    left to the caller.  Returns the rock penetration at the accepted state (m)."""
+    rock_pen = 0.0
+    if accept:
+        rock_pen = contact_evaluate(q, q_t, geometry, old_frozen, old_shapes, rock, constants,
+                                    0.0, 0.0, False, gen, forces, soil_forces, relative,
+                                    slipping, jacobian)
+    if accept and plastic:
+        accept_points(f_max, soil_forces, slipping, relative, old_relative, old_deltas,
+                      old_compliance, x_nodes, h_nodes, dx, areas, deltas)
+    else:
+        for k in range(3):
+            areas[k] = 0.0
+            # no acceptance yet (first step) or an elastic model: nothing is stored
+            deltas[k, 0] = old_deltas[k, 0] if accept else 0.0
+            deltas[k, 1] = old_deltas[k, 1] if accept else 0.0
+    for k in range(3):
+        for c in range(frozen.shape[1]):
+            frozen[k, c] = 0.0
+    freeze_step(q, q_t, geometry, patch_xs, patch_ys, n_cells_x, phi_cells, residual_cells,
+                deltas, soft, rigid_plastic, damping_ratio, bucket_mass, x_nodes, h_nodes,
+                ground_y, lookahead, shapes, frozen, new_relative, displacement, edge_velocity,
+                compliance, heights, depth)
+    for k in range(3):
+        frozen[k, 11] = heights[k, 1] if plastic else elastic_surface_y   # surface_y
+    if rock[0] > 0.5:
+        frozen[0, 13], frozen[0, 14] = rock[4], rock[5]                   # k_rock, c_rock
+    return rock_pen

@@ -156,7 +156,7 @@ class CutSurface:
         if np.any(h > self.ground_y + 1e-12):
             raise ValueError(f"surface.h: heights above the initial ground y = "
                              f"{self.ground_y:g} m")
-        self.h = h.copy()
+        self.h[:] = h          # in place: the soil coupling's compiled update holds self.h
 
     @classmethod
     def from_profile(cls, data: dict) -> "CutSurface":

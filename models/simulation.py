@@ -278,15 +278,22 @@ class Simulation:
         # reference or a time off that grid (after a retried, shortened step) starts a new
         # block at t_n.  A matched time is within 1e-9 h of t_n (the solver adds h up, the
         # block multiplies): the reference differs from evaluate(t_n) by ~1e-12 of its rate.
-        ahead = dict(ref=None, t=np.empty(0), table=None, next=0)
+        # While the solver recovers from a retried step its steps vary; a block is started
+        # only once a step follows the previous one by h again (until then evaluate(), ~20 us,
+        # instead of a block that would not be used, ~45 us).
+        ahead = dict(ref=None, t=np.empty(0), table=None, next=0, expect=None)
 
         def reference_at(ref_obj, t_n):
             j = ahead["next"]
             if ref_obj is not ahead["ref"] or j >= len(ahead["t"]) \
                     or abs(ahead["t"][j] - t_n) > 1e-9 * h:
-                if not hasattr(ref_obj, "evaluate_many"):
+                steady = ahead["expect"] is not None and abs(ahead["expect"] - t_n) <= 1e-9 * h
+                if ref_obj is ahead["ref"] and j < len(ahead["t"]) and not steady \
+                        or not hasattr(ref_obj, "evaluate_many"):
+                    ahead["expect"] = t_n + h
                     return ref_obj.evaluate(t_n)
-                ahead.update(ref=ref_obj, t=t_n + np.arange(REFERENCE_AHEAD) * h, next=0)
+                ahead.update(ref=ref_obj, t=t_n + np.arange(REFERENCE_AHEAD) * h, next=0,
+                             expect=None)
                 ahead["table"] = ref_obj.evaluate_many(ahead["t"])
                 j = 0
             ahead["next"] = j + 1
