@@ -57,7 +57,7 @@ REACTION_MODELS = ("combined", "fee", "elastic")
 # where the contact law runs inside Newton: "python" (default: the force and analytic-Jacobian
 # user functions below, whose arithmetic is the compiled fem_soil.kernels) or "symbolic" (C++
 # expression trees, fem_soil.symbolic_contact, tested equal to it).  Measured
-# (benchmarks/bench_performance.py, userfn, h = 1 ms): 282 us a step symbolic against 104 us -
+# (benchmarks/bench_performance.py, userfn, h = 1 ms): 285 us a step symbolic against 99 us -
 # Exudyn differentiates the symbolic connectors numerically - so "python" stays the default.
 CONTACT_BACKENDS = ("python", "symbolic")
 SURFACE_EVERY = 0.05    # s between stored snapshots of the cut surface

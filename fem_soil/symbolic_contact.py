@@ -2,7 +2,7 @@
 
 The force user function of fem_soil.coupling runs 3-4 times a step.  Written in Python it
 cost ~0.8 ms a step (benchmarks/bench_performance.py, issue 7); it is now a compiled numba
-kernel (fem_soil.kernels) and this module, the alternative, is slower (282 against 104 us a
+kernel (fem_soil.kernels) and this module, the alternative, is slower (285 against 99 us a
 step at 1 ms).  It writes the same law once as an Exudyn *symbolic* expression (``exudyn.symbolic``: an expression tree recorded
 from Python and evaluated in C++), so that the Newton iterations never enter Python.  The
 per-step frozen data (anchor, stiffness, resistance, modal shape) stay Python's job: they are
