@@ -515,8 +515,9 @@ class ReducedSoil:
     def shapes_and_residuals_into(self, xs: np.ndarray, ys: np.ndarray, shapes: np.ndarray,
                                   residuals: np.ndarray) -> None:
         """:meth:`shapes_and_residuals` written into preallocated ``shapes`` (2m, n) and
-        ``residuals`` (m, 2, 2), compiled (fem_soil.kernels.patch_interpolation): the
-        coupling's per-step call.  xs, ys (m,) must be finite (the caller's check)."""
+        ``residuals`` (m, 2, 2), compiled (fem_soil.kernels.patch_interpolation, the
+        interpolation the coupling's per-step kernel runs on :attr:`patch_tables`).  xs, ys
+        (m,) must be finite (the caller's check)."""
         kernels.patch_interpolation(*self.patch_tables, xs, ys, shapes, residuals)
 
     def modal_force(self, x: float, y: float, F2) -> np.ndarray:
