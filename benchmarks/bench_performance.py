@@ -537,9 +537,9 @@ def part_modes(repeats: int, number: int = 1) -> dict:
 def bench_study():
     from studies.sweep import Study
     # 16 runs of ~0.2 s (3.5 s of work): with 4 (the first version, when a run took ~1.5 s)
-    # the sweep's fixed cost (the worker pool's start, its imports and kernels) grew to a
-    # fifth of the wall time once runs got 7x faster, and the ratio measured that start, not
-    # the throughput of a long study, which is what the goal is about
+    # the ratio fell to 1.69 once runs took ~0.3 s: it then measured mostly the sweep's fixed
+    # cost (the worker pool's start, each worker's first run), not the throughput of a long
+    # study, which is what the goal is about
     return Study(name="bench-throughput", strategy=("penetration-curl",), soil=("sand", "clay"),
                  depth=(0.16, 0.18, 0.2, 0.22, 0.24, 0.26, 0.28, 0.3),
                  param=(("duration.penetration", (2.5,)), ("duration.curl", (2.5,)),
