@@ -159,7 +159,6 @@ class SoilCoupling:
         self._jacobian = np.zeros((3 + n, 3 + n))
         self._forces, self._soil_forces, self._relative = (np.zeros((3, 2)) for _ in range(3))
         self._slipping = np.zeros(3)
-        self._patch = self.reduced.patch_tables
         self._kernel_out = (self._gen, self._forces, self._soil_forces, self._relative,
                             self._slipping, self._jacobian)
         self._make_buffers()
@@ -419,7 +418,7 @@ class SoilCoupling:
         compiled update's constant arguments."""
         s, surface, n = self.settings, self.surface, self.n_modes
         self._static_args = (self.reaction != "elastic", self._geometry, self._rock_data,
-                             self._constants, *self._patch, 1.0 / s.penalty,
+                             self._constants, *self.reduced.patch_tables, 1.0 / s.penalty,
                              self.reaction == "fee", s.contact_damping_ratio, s.bucket_mass,
                              surface.x, surface.h, surface.dx, surface.ground_y,
                              s.cut_lookahead, float(surface.initial_height))
