@@ -53,6 +53,7 @@ import math
 
 import numpy as np
 
+from controller import kernels as ck
 from models.parameters import ControllerGains, JointControlGains, table5_gains
 
 FUZZY_PEAKS = np.array([-1.0, -0.5, 0.0, 0.5, 1.0])   # NB NS Z PS PB, times s_range
@@ -87,6 +88,11 @@ def saturate(u: np.ndarray, limit: np.ndarray | None) -> np.ndarray:
     """Clip u (N m) to +-limit per joint; unchanged when limit is None."""
     # np.minimum/np.maximum: the same as np.clip, at a third of its per-call cost on (3,)
     return u if limit is None else np.minimum(np.maximum(u, -limit), limit)
+
+
+def _array(v) -> np.ndarray:
+    """v as a float array without a copy when it already is one (the kernel's inputs)."""
+    return v if type(v) is np.ndarray and v.dtype == np.float64 else np.asarray(v, float)
 
 
 def tracking_errors(q, dq, ref):
@@ -213,28 +219,49 @@ class ASMPIDF:
         self.k0 = np.vstack([_field(g, "kp0"), _field(g, "ki0"), _field(g, "kd0")])
         self.leakage, self.k_min, self.k_max = adaptation.arrays(self.k0)
         self.torque_limit = torque_limits(torque_limit)
+        self._p = self._parameters()
+        # the state at the last sample, one flat array (controller/kernels.py layout) that
+        # both the numpy methods and the compiled sample() update in place, through views
+        x = np.zeros(ck.STATE_SIZE)
+        self._x = x
+        self._e, self._de, self._int = x[ck.E:ck.E + 3], x[ck.DE:ck.DE + 3], x[ck.INT:ck.INT + 3]
+        self._k = x[ck.K:ck.K + 9].reshape(3, 3)
+        self._s, self._u_pid = x[ck.S:ck.S + 3], x[ck.U_PID:ck.U_PID + 3]
+        self._u_f, self._u_raw = x[ck.U_F:ck.U_F + 3], x[ck.U_RAW:ck.U_RAW + 3]
+        self._tau = np.zeros(3)
         self.reset(0.0, np.zeros(3), np.zeros(3))
+
+    def _parameters(self) -> np.ndarray:
+        """The constants in the compiled kernel's flat layout (controller/kernels.py)."""
+        limit = self.torque_limit
+        return np.concatenate([self.k1, self.k2, self.b, self.eta.ravel(), self.fuzzy_gain,
+                               self.s_range, self.k0.ravel(), self.leakage, self.k_min.ravel(),
+                               self.k_max.ravel(), np.zeros(3) if limit is None else limit,
+                               [0.0 if limit is None else 1.0]])
+
+    @property
+    def _t(self) -> float:
+        return float(self._x[ck.T])
 
     # ---- state -----------------------------------------------------------------------------
     def reset(self, t0: float, q0, dq0, ref=None) -> None:
         """Start at t0 (s) with int e = 0 and the initial gains kp0, ki0, kd0.  ``ref`` at t0
         gives e_0, de_0; without it the controller assumes it starts on the reference."""
-        self._t = float(t0)
-        if ref is None:
-            self._e, self._de = np.zeros(3), np.zeros(3)
-        else:
-            self._e, self._de = tracking_errors(q0, dq0, ref)
-        self._int = np.zeros(3)
-        self._k = self.k0.copy()
+        self._x[:] = 0.0
+        self._x[ck.T] = float(t0)
+        if ref is not None:
+            self._e[:], self._de[:] = tracking_errors(q0, dq0, ref)
+        self._k[:] = self.k0
         self._store()
+        ck.warm_up()         # compiled before a timed solve (sample), once per process
 
     def _store(self) -> None:
         """Signals at the stored sample (with the stored gains)."""
-        self._s = self._de + self.k1 * self._e + self.k2 * self._int
+        self._s[:] = self._de + self.k1 * self._e + self.k2 * self._int
         kp, ki, kd = self._k
-        self._u_pid = kp * self._e + ki * self._int + kd * self._de
-        self._u_f = fuzzy_boundary_layer(self._s, self.fuzzy_gain, self.s_range)
-        self._u_raw = self._u_pid + self._u_f
+        self._u_pid[:] = kp * self._e + ki * self._int + kd * self._de
+        self._u_f[:] = fuzzy_boundary_layer(self._s, self.fuzzy_gain, self.s_range)
+        self._u_raw[:] = self._u_pid + self._u_f
 
     # ---- control law -----------------------------------------------------------------------
     def _integral(self, t: float, e: np.ndarray) -> np.ndarray:
@@ -263,20 +290,35 @@ class ASMPIDF:
         regressor = np.vstack([self._e, self._int, self._de])        # Eq. 24, 25, 26
         dk = self.eta * (np.abs(self.b) * np.sign(self.b) * self._s) * regressor
         dk = dk - self.leakage * (self._k - self.k0)                 # sigma modification
-        self._k = np.minimum(np.maximum(self._k + h * dk * live, self.k_min),  # projection
-                             self.k_max)
-        self._int = self._int + h * 0.5 * (self._e + e) * live
-        self._t, self._e, self._de = float(t), e, de
+        self._k[:] = np.minimum(np.maximum(self._k + h * dk * live, self.k_min),  # projection
+                                self.k_max)
+        self._int[:] = self._int + h * 0.5 * (self._e + e) * live
+        self._x[ck.T] = float(t)
+        self._e[:], self._de[:] = e, de
         self._store()
+
+    def sample(self, t: float, q, dq, ref, h: float | None) -> np.ndarray:
+        """:meth:`advance` (t, q, dq, ref, h) unless h is None, then :meth:`torque` at t: one
+        accepted step in one call of the compiled kernel (controller/kernels.py, tested equal
+        to the two methods).  q, dq and ref's entries: float arrays (3,).  Returns the torque
+        (N m), an array (3,) that the next call overwrites."""
+        advance = h is not None
+        if advance:
+            h = float(h)
+            if not (math.isfinite(h) and h >= 0):
+                raise ValueError(f"h = {h!r} s: step length must be finite and >= 0")
+        ck.asmpidf_sample(self._x, self._p, _array(q), _array(dq), _array(ref[0]),
+                          _array(ref[1]), float(t), h if advance else 0.0, advance, self._tau)
+        return self._tau
 
     def implicit_law(self) -> dict:
         """The state :meth:`torque` uses, for evaluating it inside the implicit solve
         (models/implicit_control.py): t (s) of the last sample, e (rad) and int_e (rad s) there,
         the frozen gains kp, ki, kd, the sliding surface's k1, k2, the fuzzy gain (N m) and
-        range (rad/s), and the torque limit (N m or None); arrays (3,)."""
-        kp, ki, kd = self._k
-        return dict(t=self._t, e=self._e, int_e=self._int, kp=kp, ki=ki, kd=kd, k1=self.k1,
-                    k2=self.k2, fuzzy_gain=self.fuzzy_gain, s_range=self.s_range,
+        range (rad/s), and the torque limit (N m or None); arrays (3,), copies."""
+        kp, ki, kd = self._k.copy()
+        return dict(t=self._t, e=self._e.copy(), int_e=self._int.copy(), kp=kp, ki=ki, kd=kd,
+                    k1=self.k1, k2=self.k2, fuzzy_gain=self.fuzzy_gain, s_range=self.s_range,
                     torque_limit=self.torque_limit)
 
     def signals(self) -> dict:

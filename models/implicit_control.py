@@ -27,14 +27,16 @@ One of the few modules that speak Exudyn's API.
 from __future__ import annotations
 
 import exudyn as exu
-import numpy as np
 
 from models.symbolic import record_user_function
 
 esym = exu.symbolic
 
-_JOINT_VARIABLES = ("q_r", "dq_r", "ddq_r", "e_n", "int_n", "kp", "ki", "kd", "k1", "k2",
-                    "fuzzy_gain", "s_range", "limit")
+# per joint, set once a run: the sliding surface (k1, k2), the fuzzy layer and the torque limit
+_CONSTANTS = ("k1", "k2", "fuzzy_gain", "s_range", "limit")
+# set every accepted step, one symbolic 3-vector each (over the joints): one SetVector call a
+# quantity instead of one SetValue a joint (~0.35 us a call either way)
+_PER_STEP = ("q_r", "dq_r", "ddq_r", "e_n", "int_n", "kp", "ki", "kd")
 
 
 class ImplicitJointControl:
@@ -44,29 +46,28 @@ class ImplicitJointControl:
         self.offsets = tuple(float(o) for o in offsets)   # rad: q = phi + offset
         self.limited = bool(limited)
         self.t_n = esym.Real("t_n", 0.0)
-        self.var = [{name: esym.Real(f"j{j}_{name}", 0.0) for name in _JOINT_VARIABLES}
-                    for j in range(3)]
+        self.const = [{name: esym.Real(f"j{j}_{name}", 0.0) for name in _CONSTANTS}
+                      for j in range(3)]
+        self.step = {name: esym.Vector(name, [0.0] * 3) for name in _PER_STEP}
         self._keep = None
         self._constants_set = False
-        # the variables set every step, in the order of set_state's values
-        self._per_step = [[v[name] for name in ("q_r", "dq_r", "ddq_r", "e_n", "int_n", "kp",
-                                                "ki", "kd")] for v in self.var]
 
     def _torques(self, mbs, t, itemNumber, q, q_t):
         tau = esym.max(t - self.t_n, 0.0)
+        v = self.step
         out = []
         for j in range(3):
-            v = self.var[j]
-            q_r = v["q_r"] + v["dq_r"] * tau + 0.5 * v["ddq_r"] * tau * tau
-            dq_r = v["dq_r"] + v["ddq_r"] * tau
+            c = self.const[j]
+            q_r = v["q_r"][j] + v["dq_r"][j] * tau + 0.5 * v["ddq_r"][j] * tau * tau
+            dq_r = v["dq_r"][j] + v["ddq_r"][j] * tau
             e = q_r - (q[j] + self.offsets[j])
             de = dq_r - q_t[j]
-            integral = v["int_n"] + 0.5 * tau * (v["e_n"] + e)
-            s = de + v["k1"] * e + v["k2"] * integral
-            fuzzy = v["fuzzy_gain"] * esym.max(-1.0, esym.min(1.0, s / v["s_range"]))
-            u = v["kp"] * e + v["ki"] * integral + v["kd"] * de + fuzzy
+            integral = v["int_n"][j] + 0.5 * tau * (v["e_n"][j] + e)
+            s = de + c["k1"] * e + c["k2"] * integral
+            fuzzy = c["fuzzy_gain"] * esym.max(-1.0, esym.min(1.0, s / c["s_range"]))
+            u = v["kp"][j] * e + v["ki"][j] * integral + v["kd"][j] * de + fuzzy
             if self.limited:
-                u = esym.max(-v["limit"], esym.min(v["limit"], u))
+                u = esym.max(-c["limit"], esym.min(c["limit"], u))
             out.append(u)
         return out
 
@@ -82,17 +83,18 @@ class ImplicitJointControl:
         ``implicit_law()``, ``ref`` = (q_r, dq_r, ddq_r) at t_n."""
         self.t_n.SetValue(float(t_n))
         if not self._constants_set:
-            # the sliding surface (k1, k2), the fuzzy layer and the torque limit are constants
-            # of both controllers (only kp, ki, kd adapt): set once a run, not every step
+            # constants of both controllers (only kp, ki, kd adapt): set once a run
             limit = law["torque_limit"]
             for name, values in (("k1", law["k1"]), ("k2", law["k2"]),
                                  ("fuzzy_gain", law["fuzzy_gain"]), ("s_range", law["s_range"]),
                                  ("limit", (0.0, 0.0, 0.0) if limit is None else limit)):
-                for j, v in enumerate(self.var):
-                    v[name].SetValue(float(values[j]))
+                for j, c in enumerate(self.const):
+                    c[name].SetValue(float(values[j]))
             self._constants_set = True
-        values = [np.asarray(x, dtype=float).tolist()
-                  for x in (*ref, law["e"], law["int_e"], law["kp"], law["ki"], law["kd"])]
-        for j, variables in enumerate(self._per_step):
-            for variable, value in zip(variables, values):
-                variable.SetValue(value[j])
+        v = self.step
+        v["q_r"].SetVector(ref[0])
+        v["dq_r"].SetVector(ref[1])
+        v["ddq_r"].SetVector(ref[2])
+        for name, key in (("e_n", "e"), ("int_n", "int_e"), ("kp", "kp"), ("ki", "ki"),
+                          ("kd", "kd")):
+            v[name].SetVector(law[key])

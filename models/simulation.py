@@ -300,10 +300,12 @@ class Simulation:
             table = ahead["table"]
             return table[0][j], table[1][j], table[2][j]
 
-        def sample(t_n):
+        def state_at(t_n):
             q = np.asarray(mbs.GetNodeOutput(node, coords)) + offsets
             dq = np.asarray(mbs.GetNodeOutput(node, coords_t))
             return q, dq
+
+        sample = getattr(self.controller, "sample", None) or _sample_generic(self.controller)
 
         def fail(t_n, cause):
             state["failure"] = f"t = {t_n:.4f} s: {cause}"
@@ -317,7 +319,7 @@ class Simulation:
             t_n = state["t_accepted"]                 # time of the accepted start-of-step state
             if t_n <= state["t_last"] + 1e-12:        # a retried step: nothing advances again
                 return True
-            q, dq = sample(t_n)
+            q, dq = state_at(t_n)
             q_list = q.tolist()          # floats: the checks cost ~1 us, numpy's ~10 us
             if not all(map(math.isfinite, q_list + dq.tolist())):
                 return fail(t_n, "the state became NaN or infinite")
@@ -343,9 +345,8 @@ class Simulation:
                 state["ref"] = self.supervisor.update(t_n, q, dq, force, state["ref"])
             ref_obj = state["ref"]
             ref = reference_at(ref_obj, t_n)
-            if state["t_last"] >= 0.0:
-                self.controller.advance(t_n, q, dq, ref, t_n - state["t_last"])
-            tau = np.asarray(self.controller.torque(t_n, q, dq, ref), dtype=float)
+            tau = sample(t_n, q, dq, ref,
+                         t_n - state["t_last"] if state["t_last"] >= 0.0 else None)
             if not all(map(math.isfinite, tau.tolist())):
                 return fail(t_n, "the controller returned a NaN or infinite torque")
             if implicit is None:
@@ -376,7 +377,7 @@ class Simulation:
             message = f"t = {state['t_last'] + h:.4f} s: the solver did not converge"
         if ok:
             t_n = state["t_accepted"]
-            q, dq = sample(t_n)
+            q, dq = state_at(t_n)
             force = self.soil.tip_force() if self.soil is not None else np.zeros(2)
             ref = state["ref"].evaluate(t_n)
             log.record(t_n, q, dq, ref, state["tau"], force, state["ref"].segment_at(t_n),
@@ -387,6 +388,16 @@ class Simulation:
                         wall_time_s=wall, extra=extra, **arrays)
         result.summary = summarize(result, self)
         return result
+
+
+def _sample_generic(controller: Controller):
+    """``sample(t, q, dq, ref, h)`` of a controller without its own (compiled) one:
+    advance by h unless h is None, then the torque at t (N m, float array (3,))."""
+    def sample(t, q, dq, ref, h):
+        if h is not None:
+            controller.advance(t, q, dq, ref, h)
+        return np.asarray(controller.torque(t, q, dq, ref), dtype=float)
+    return sample
 
 
 def summarize(result: Result, sim: Simulation | None = None) -> dict[str, Any]:

@@ -2,8 +2,9 @@
 
 1. The compiled kernels (fem_soil.kernels: contact laws, the coupling's force / Jacobian
    evaluation, its per-step frozen data and patch interpolation; the cut surface's profile
-   update; the FEE failure-angle search) against the numpy laws, SoilCoupling's
-   _evaluate_reference and the per-point numpy functions.
+   update; the FEE failure-angle search; controller.kernels: the ASMPIDF's per-step update)
+   against the numpy laws, SoilCoupling's _evaluate_reference, the per-point numpy functions
+   and the ASMPIDF's advance and torque methods.
 2. The contact law in C++ (Exudyn symbolic user functions) against the default Python path.
 
 On 2.: 
@@ -196,6 +197,51 @@ def test_vectorised_tip_motion_equals_kinematics():
     for k in range(len(q)):
         assert np.abs(tip[k] - forward(q[k], params)[0]).max() <= 1e-12
         assert np.abs(velocity[k] - tip_jacobian(q[k], params) @ dq[k]).max() <= 1e-12
+
+
+@pytest.mark.parametrize("adaptation, limit", [("tuned", None), ("tuned", 2000.0),
+                                               ("paper", 2000.0)])
+def test_compiled_controller_sample_equals_advance_and_torque(adaptation, limit):
+    # ASMPIDF.sample (controller/kernels.py) against advance() + torque() in numpy, over 400
+    # samples with random states: gains moving, hitting the box (tuned) or unbounded (the
+    # paper's law), the torque limit saturating and freezing integral and gains (windup).
+    # The same arithmetic on the same doubles: equal to 1e-12 of the state's scale.
+    from controller.asmpidf import ASMPIDF, PAPER_LAW, tuned_adaptation, tuned_gains
+    law = tuned_adaptation() if adaptation == "tuned" else PAPER_LAW
+    compiled, plain = (ASMPIDF(tuned_gains(), torque_limit=limit, adaptation=law)
+                       for _ in range(2))
+    rng = np.random.default_rng(7)
+    q0 = np.array([0.5, 2.0, 2.5])
+    for c in (compiled, plain):
+        c.reset(0.0, q0, np.zeros(3))
+    t, saturated, windup, kp_max = 0.0, 0, 0, np.zeros(3)
+    for i in range(400):
+        h = rng.uniform(1e-4, 8e-3)
+        t += h
+        q, dq = q0 + rng.normal(size=3) * 0.02, rng.normal(size=3) * 0.3
+        ref = (q0 + 0.01 * np.sin(t), np.full(3, 0.01 * np.cos(t)), np.zeros(3))
+        windup += int(np.any(plain.signals()["u"] != plain._u_raw))
+        tau = compiled.sample(t, q, dq, ref, h if i else None).copy()
+        if i:
+            plain.advance(t, q, dq, ref, h)
+        expected = plain.torque(t, q, dq, ref)
+        assert np.abs(tau - expected).max() <= 1e-12 * np.abs(expected).max()
+        assert np.abs(compiled._x - plain._x).max() <= 1e-12 * np.abs(plain._x).max()
+        later = t + 0.5 * h            # torque() between samples: the integral's increment
+        assert np.allclose(compiled.torque(later, q, dq, ref), plain.torque(later, q, dq, ref),
+                           rtol=0.0, atol=1e-12 * np.abs(expected).max())
+        saturated += int(limit is not None and np.abs(expected).max() >= limit)
+        kp_max = np.maximum(kp_max, plain._k[0] / plain.k0[0])
+    if limit is not None:      # the limit branch was exercised, with and without windup
+        assert saturated > 10 and windup > 10
+    if adaptation == "tuned":  # the gains moved, inside the box's 1.5 x k0 (reached it
+        #                        when no windup froze them)
+        assert 1.1 < kp_max.max() <= 1.5
+        assert limit is not None or kp_max.max() == 1.5
+    else:                      # unbounded: kp went beyond that box
+        assert kp_max.max() > 1.5
+    with pytest.raises(ValueError, match="h = "):
+        compiled.sample(t, q0, np.zeros(3), ref, -1.0)
 
 
 @pytest.mark.parametrize("name, limit", [("asmpidf", None), ("asmpidf", 3000.0),
