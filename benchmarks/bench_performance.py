@@ -12,7 +12,7 @@ Parts (``--parts``, default all; ``--quick`` = rtf userfn modes profile):
 
 ``rtf``
     Real-time factor (simulated s / solver wall s, the project's ``real_time_factor``) of
-    Table 4 scenarios 1, 3 and 5 at the default settings (implicit controller hold, h = 4 ms,
+    Table 4 scenarios 1, 3 and 5 at the default settings (implicit controller hold, h = 8 ms,
     default mesh, 10 modes, ASMPIDF, combined soil), and of the same scenarios with the links alone in free air
     (``soil_model='none'``): the floor, and the ratio coupled / floor.
 ``userfn``
@@ -37,12 +37,15 @@ Parts (``--parts``, default all; ``--quick`` = rtf userfn modes profile):
     5.5 s simulated a run) with 1 and with 2 worker processes (fresh output directories, the
     FE soil cache warmed first, figures off), and the ratio.
 ``convergence``
-    Step-size convergence of scenarios 1 (sand), 3 (clay) and 5 (rock) for both controller
-    holds: zero-order hold at h = 2e-3, 1e-3, 2.5e-4 s and the implicit hold at 4e-3, 1e-3,
-    2.5e-4 s.  Peak tip force and the three joints' steady-state error; differences against
-    the 4x smaller step (the issue's "default settings" criterion: within 1 %) and against
-    the finest step.  For the steady-state error (itself a % of the joint's travel) the
-    absolute difference in percentage points.
+    Step-size convergence of scenarios 1, 2 (sand), 3, 4 (clay) and 5 (rock) for both
+    controller holds: zero-order hold at h = 2e-3, 1e-3, 2.5e-4 s and the implicit hold at
+    1e-2, 8e-3, 4e-3, 2.5e-3, 2e-3, 1e-3, 2.5e-4 s.  Peak tip force and the three joints'
+    steady-state error; differences against the 4x smaller step (the issue's "default
+    settings" criterion: within 1 %) and against the finest step.  For the steady-state error
+    (itself a % of the joint's travel) the absolute difference in percentage points.  Beyond
+    the criterion, the whole histories against h/4 on the coarser run's times: the RMS of the
+    tip-force difference (a fraction of the h/4 run's peak) and the largest joint-angle
+    difference (rad).
 ``profile``
     cProfile of scenario 1's run (default settings): the top 15 functions by internal time,
     and the cumulative time of the main per-step entry points.  cProfile adds a fixed cost
@@ -83,7 +86,7 @@ from models import dynamics, io  # noqa: E402
 from models.excavator import JOINT_NAMES, ExcavatorModel  # noqa: E402
 from models.parameters import ExcavatorParameters  # noqa: E402
 from models.scenario import paper_scenario  # noqa: E402
-from models.simulation import Simulation, SolverSettings  # noqa: E402
+from models.simulation import AUTO_STEP, Simulation, SolverSettings  # noqa: E402
 from studies.run import (RunConfig, build_controller, build_trajectory,  # noqa: E402
                          run_scenario)
 
@@ -93,7 +96,9 @@ DEFAULT_OUT = Path(__file__).resolve().parents[1] / "results" / "benchmarks" / "
 FORMAT = "vexcavator-performance-1"
 # s, per controller hold (models/simulation.py); each h is compared with h / 4 when that is in
 # the list (the issue's criterion) and with the finest step
-STEP_SIZES = {"zoh": (2e-3, 1e-3, 2.5e-4), "implicit": (4e-3, 1e-3, 2.5e-4)}
+STEP_SIZES = {"zoh": (2e-3, 1e-3, 2.5e-4), "implicit": (1e-2, 8e-3, 4e-3, 2.5e-3, 2e-3, 1e-3,
+                                                      2.5e-4)}
+CONVERGENCE_SCENARIOS = (1, 2, 3, 4, 5)
 TARGET_RTF = 100.0
 
 
@@ -212,6 +217,7 @@ class Runs:
     def __init__(self, repeats: int):
         self.repeats = repeats
         self.done = {}
+        self.series = {}      # key -> (t, |tip force|, q) of the run, in memory only
 
     def get(self, number: int, soil_model: str = "combined", step_size: float = 0.0,
             timed: bool = True, backend: str = "python", hold: str = "auto") -> dict:
@@ -229,6 +235,7 @@ class Runs:
             with quiet_stdout() as buf:
                 result = run_scenario(scenario, config)
             total = time.perf_counter() - t0
+            self.series[key] = (result.t, np.hypot(*result.tip_force.T), result.q)
             return result.summary["wall_time_s"], dict(run_summary(result, total),
                                                        exudyn_warnings=exudyn_warnings(buf))
 
@@ -258,8 +265,9 @@ def part_rtf(runs: Runs, scenarios) -> dict:
                      fmt(floor["real_time_factor"], ".2f"), fmt(floor["us_per_step"], ".0f"),
                      fmt(ratio, ".3f"), fmt(TARGET_RTF / coupled["real_time_factor"], ".0f"),
                      "ok" if coupled["success"] and floor["success"] else "FAILED"])
-    print_table("real-time factor at default settings (implicit hold, h = 4 ms, 10 modes, "
-                "ASMPIDF); floor = links alone in free air",
+    print_table(f"real-time factor at default settings (implicit hold, h = "
+                f"{1e3 * AUTO_STEP['implicit']:g} ms, 10 modes, ASMPIDF); floor = links alone "
+                "in free air",
                 ["run", "RTF coupled", "us/step", "total s", "RTF floor", "us/step floor",
                  "coupled/floor", "x to RTF 100", "status"], rows)
     for n in scenarios:
@@ -337,7 +345,8 @@ def _bare_links(number: int, callbacks: bool, step_size: float = 1e-3):
     return _solve(sim, n_steps, mbs), n_steps
 
 
-def _modal_callbacks(number: int, user_functions: bool, step_size: float = 4e-3):
+def _modal_callbacks(number: int, user_functions: bool,
+                     step_size: float = AUTO_STEP["implicit"]):
     """What Exudyn itself charges for the coupling's Python user functions: the links (constant
     torque) plus a 10-mode modal body on the same node as the soil coupling builds it
     (ObjectGenericODE2 over joints + modes), with or without Python force and Jacobian user
@@ -476,9 +485,10 @@ def part_userfn(runs: Runs, number: int = 1) -> dict:
     callback = dict(modal_body_no_user_functions_us=1e6 * s0 / n0,
                     modal_body_python_user_functions_us=1e6 * s1 / n1,
                     force_calls_per_step=f_calls, jacobian_calls_per_step=j_calls,
-                    step_size_s=4e-3)
-    print_table(f"Exudyn's cost of Python user functions (links + 10-mode body, h = 4 ms, "
-                f"functions returning zeros), scenario {number}",
+                    step_size_s=AUTO_STEP["implicit"])
+    print_table("Exudyn's cost of Python user functions (links + 10-mode body, h = "
+                f"{1e3 * AUTO_STEP['implicit']:g} ms, functions returning zeros), scenario "
+                f"{number}",
                 ["variant", "us/step", "force calls/step", "Jacobian calls/step"],
                 [["no user functions", fmt(callback["modal_body_no_user_functions_us"], ".2f"),
                   "0", "0"],
@@ -628,8 +638,22 @@ def _sweep_throughput(repeats: int) -> dict:
 # part: step-size convergence
 
 
-def _differences(r: dict, ref: dict) -> dict:
-    """Peak-force and steady-state-error differences of run r from run ref."""
+def _history_differences(series, ref_series) -> dict:
+    """RMS tip-force difference (fraction of ref's peak) and largest joint-angle difference
+    (rad) of a run from ref, ref interpolated onto the run's times."""
+    t, force, q = series
+    t_ref, force_ref, q_ref = ref_series
+    inside = t <= t_ref[-1]
+    t, force, q = t[inside], force[inside], q[inside]
+    df = force - np.interp(t, t_ref, force_ref)
+    dq = q - np.stack([np.interp(t, t_ref, q_ref[:, k]) for k in range(3)], axis=1)
+    return dict(force_rms_diff_of_peak=float(np.sqrt(np.mean(df ** 2)) / force_ref.max()),
+                joint_max_diff_rad=float(np.abs(dq).max()))
+
+
+def _differences(r: dict, ref: dict, series=None, ref_series=None) -> dict:
+    """Peak-force and steady-state-error differences of run r from run ref (and of their
+    histories, given both series)."""
     if not (r["success"] and ref["success"]):
         return {}
     d = dict(peak_force_rel_diff=rel_diff(r["tip_force_peak_N"], ref["tip_force_peak_N"]),
@@ -642,10 +666,12 @@ def _differences(r: dict, ref: dict) -> dict:
         v <= 0.01 for v in d["sse_rel_diff"].values()))
     d["within_1pct_force_and_1pp_sse"] = bool(d["peak_force_rel_diff"] <= 0.01 and all(
         v <= 1.0 for v in d["sse_abs_diff_pct_points"].values()))
+    if series is not None and ref_series is not None:
+        d.update(_history_differences(series, ref_series))
     return d
 
 
-def part_convergence(runs: Runs, scenarios=(1, 3, 5)) -> dict:
+def part_convergence(runs: Runs, scenarios=CONVERGENCE_SCENARIOS) -> dict:
     out, rows, failed = {}, [], []
     for n in scenarios:
         out[f"scenario{n}"] = {}
@@ -664,7 +690,9 @@ def part_convergence(runs: Runs, scenarios=(1, 3, 5)) -> dict:
                          steady_state_error_rad=r["steady_state_error_rad"])
                 quarter = next((k for k in steps if abs(k - h / 4) < 1e-12), None)
                 if quarter is not None:
-                    d["vs_quarter_step"] = _differences(r, res[quarter])
+                    d["vs_quarter_step"] = _differences(
+                        r, res[quarter], runs.series.get((n, "combined", h, "python", hold)),
+                        runs.series.get((n, "combined", quarter, "python", hold)))
                 if h != finest:
                     d["vs_finest_step"] = _differences(r, res[finest])
                 entry["runs"][f"{h:g}"] = d
@@ -677,7 +705,9 @@ def part_convergence(runs: Runs, scenarios=(1, 3, 5)) -> dict:
                              fmt(100 * q4.get("peak_force_rel_diff", math.nan), ".2f"),
                              fmt(100 * fine.get("peak_force_rel_diff", math.nan), ".2f"),
                              " ".join(fmt(q4.get("sse_abs_diff_pct_points", {}).get(j, math.nan),
-                                          ".0e") for j in JOINT_NAMES)])
+                                          ".0e") for j in JOINT_NAMES),
+                             fmt(100 * q4.get("force_rms_diff_of_peak", math.nan), ".2f"),
+                             fmt(1e3 * q4.get("joint_max_diff_rad", math.nan), ".2f")])
                 if not ok:
                     # the soil or the controller? the same step in free air
                     free = runs.get(n, "none", h, timed=False, hold=hold)
@@ -688,11 +718,14 @@ def part_convergence(runs: Runs, scenarios=(1, 3, 5)) -> dict:
             out[f"scenario{n}"][hold] = entry
     print_table("step-size convergence (combined soil, ASMPIDF; controller hold zoh or "
                 "implicit)", ["run", "hold", "h s", "status", "RTF", "peak F N",
-                              "dF % vs h/4", "dF % vs finest", "dSSE pp vs h/4 (b a k)"], rows)
+                              "dF % vs h/4", "dF % vs finest", "dSSE pp vs h/4 (b a k)",
+                              "F rms % vs h/4", "dq mrad vs h/4"], rows)
     for line in failed:
         print(f"  failed: {line}")
     print("  dF: relative difference of the peak tip force; dSSE pp: steady-state error "
-          "difference in percentage points of the joint's travel (b a k = boom arm bucket)")
+          "difference in percentage points of the joint's travel (b a k = boom arm bucket);\n"
+          "  F rms: RMS of the tip-force difference over the run, % of the h/4 run's peak; dq: "
+          "largest joint-angle difference over the run")
     return out
 
 

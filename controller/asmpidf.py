@@ -229,6 +229,10 @@ class ASMPIDF:
         self._s, self._u_pid = x[ck.S:ck.S + 3], x[ck.U_PID:ck.U_PID + 3]
         self._u_f, self._u_raw = x[ck.U_F:ck.U_F + 3], x[ck.U_RAW:ck.U_RAW + 3]
         self._tau = np.zeros(3)
+        kp, ki, kd = self._k
+        self._law = dict(t=0.0, e=self._e, int_e=self._int, kp=kp, ki=ki, kd=kd, k1=self.k1,
+                         k2=self.k2, fuzzy_gain=self.fuzzy_gain, s_range=self.s_range,
+                         torque_limit=self.torque_limit)
         self.reset(0.0, np.zeros(3), np.zeros(3))
 
     def _parameters(self) -> np.ndarray:
@@ -315,11 +319,11 @@ class ASMPIDF:
         """The state :meth:`torque` uses, for evaluating it inside the implicit solve
         (models/implicit_control.py): t (s) of the last sample, e (rad) and int_e (rad s) there,
         the frozen gains kp, ki, kd, the sliding surface's k1, k2, the fuzzy gain (N m) and
-        range (rad/s), and the torque limit (N m or None); arrays (3,), copies."""
-        kp, ki, kd = self._k.copy()
-        return dict(t=self._t, e=self._e.copy(), int_e=self._int.copy(), kp=kp, ki=ki, kd=kd,
-                    k1=self.k1, k2=self.k2, fuzzy_gain=self.fuzzy_gain, s_range=self.s_range,
-                    torque_limit=self.torque_limit)
+        range (rad/s), and the torque limit (N m or None); arrays (3,).  e, int_e, kp, ki and
+        kd are views of the live state (the next sample changes them): copy to keep."""
+        law = self._law
+        law["t"] = self._t
+        return law
 
     def signals(self) -> dict:
         """Signals at the last accepted sample t (s): s (rad/s), e (rad), de (rad/s), int_e (rad s),

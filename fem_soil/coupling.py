@@ -336,24 +336,26 @@ class SoilCoupling:
         return self._jacobian
 
     # ------------------------------------------------------------------ per-step update
-    def _state(self):
-        """(q, q_t) = ((phi, eta), (dphi, deta)) at the current (accepted) state: one read of
-        the system's coordinates each, indexed by the two nodes' coordinate maps (~1 us;
-        four node reads and two concatenations cost ~3)."""
+    def _state(self, coordinates=None):
+        """(q, q_t) = ((phi, eta), (dphi, deta)) at the current (accepted) state, from the
+        system's ODE2 coordinates and rates (read here unless given as ``coordinates``),
+        indexed by the two nodes' coordinate maps."""
         data = self._mbs.systemData
         if self._ltg is None:
             self._ltg = np.array([*data.GetNodeLTGODE2(self._node_links),
                                   *data.GetNodeLTGODE2(self.modal_node)], dtype=np.int64)
-        current = exu.ConfigurationType.Current
-        return (data.GetODE2Coordinates(current)[self._ltg],
-                data.GetODE2Coordinates_t(current)[self._ltg])
+        if coordinates is None:
+            current = exu.ConfigurationType.Current
+            coordinates = data.GetODE2Coordinates(current), data.GetODE2Coordinates_t(current)
+        return coordinates[0][self._ltg], coordinates[1][self._ltg]
 
-    def pre_step(self, t, q_joint, dq_joint):
+    def pre_step(self, t, q_joint, dq_joint, coordinates=None):
         """Accept the last step (elastic states, failed soil) and freeze data for the next:
         one compiled call (fem_soil.kernels.soil_pre_step) that writes the next step's data
         into the other of two buffers, then the resistances f_max (the FEE and bearing
-        callbacks) and the bookkeeping."""
-        q, q_t = self._state()
+        callbacks) and the bookkeeping.  ``coordinates``: the system's ODE2 coordinates and
+        rates at t (read here when None)."""
+        q, q_t = self._state(coordinates)
         accept = self._frozen is not None
         old, new = self._buffers[self._flip], self._buffers[1 - self._flip]
         self._flip = 1 - self._flip
@@ -403,7 +405,7 @@ class SoilCoupling:
         if self.reaction != "elastic":
             d0, d1, d2 = fz["depth"].tolist()
             if d0 > 0.0 and self.cutting_force is not None:
-                f_max[0] = self.cutting_force(fz["relative"][0], vf.copy(), q[:3], d0, dt)
+                f_max[0] = self.cutting_force(fz["relative"][0], vf, q[:3], d0, dt)
             if self.bearing_pressure is not None:
                 breadth = self.width * s.heel_breadth
                 if d1 > 0.0:

@@ -12,8 +12,9 @@ the same t_n and does not advance them again).  The torque is then applied in on
   loop is stable up to a 2.05 ms hold, so h = 1 ms.
 * ``implicit`` (default for the ASMPIDF and the PID): the same control law evaluated by Exudyn
   inside the Newton iteration at the end-of-step state (models/implicit_control.py); only the
-  integral and the gains are sampled.  No hold delay, so the step is set by accuracy: h = 4 ms
-  agrees with h = 1 ms within 0.5 % in peak force on the soil scenarios (README, Performance).
+  integral and the gains are sampled.  No hold delay, so the step is set by accuracy: h = 8 ms
+  agrees with h = 2 ms within 0.5 % in peak force on the soil scenarios 1-4 (README,
+  Performance); at 10 ms scenario 4 is off by 2.4 %.
 
 The soil contact, which is stiff, is never held: it acts inside the Newton iteration
 (fem_soil coupling).
@@ -41,10 +42,12 @@ from models.parameters import ParameterError, ParameterSet, param
 
 CONTROLLER_HOLDS = ("auto", "zoh", "implicit")
 # Default step per hold (SolverSettings.step_size = 0): the largest whose results agree with a
-# 4x smaller step within 1 % in peak tip force and steady-state error on the soil scenarios 1
-# and 3 (benchmarks/bench_performance.py, convergence; README, Performance).  The zero-order
-# hold cannot go beyond ~2 ms: the tuned loop is stable up to a 2.05 ms hold.
-AUTO_STEP = {"zoh": 1e-3, "implicit": 4e-3}
+# 4x smaller step within 1 % in peak tip force and steady-state error on the soil scenarios
+# 1-4 (benchmarks/bench_performance.py, convergence; README, Performance): implicit 8 ms
+# (10 ms misses by 2.4 % in scenario 4).  The zero-order hold cannot go beyond ~2 ms: the
+# tuned loop is stable up to a 2.05 ms hold.  The rock scenarios 5 and 6 meet the criterion
+# at no affordable step (the impact on a 1e8 N/m penalty, README, Performance).
+AUTO_STEP = {"zoh": 1e-3, "implicit": 8e-3}
 
 
 REFERENCE_AHEAD = 128   # steps of the reference evaluated at once (Simulation.run)
@@ -53,7 +56,7 @@ REFERENCE_AHEAD = 128   # steps of the reference evaluated at once (Simulation.r
 @dataclass(frozen=True)
 class SolverSettings(ParameterSet):
     """Time integration settings (implicit generalized-alpha)."""
-    step_size: float = param(0.0, "s", "0: the hold's default, 4 ms implicit, 1 ms zero-order "
+    step_size: float = param(0.0, "s", "0: the hold's default, 8 ms implicit, 1 ms zero-order "
                              "hold (AUTO_STEP: results agree with h/4 within 1 %, README, "
                              "Performance)", low=0.0, low_open=False, high=1.0)
     end_time: float = param(0.0, "s", "0 means the reference's end plus settle_time", low=0.0,
@@ -152,7 +155,14 @@ class Result:
 
 
 class _Log:
-    """Preallocated arrays filled once per accepted step (no allocation in the hot path)."""
+    """Preallocated arrays filled once per accepted step (no allocation in the hot path).
+
+    Sized for the planned steps; a run with retried, shortened steps accepts more than that,
+    and the arrays then double (the first versions dropped those samples: the end of a clay
+    run with retried steps was missing from its series and summary)."""
+
+    _SERIES = ("t", "q", "q_ref", "dq", "dq_ref", "torque", "tip", "tip_velocity",
+               "tip_force", "segment")
 
     def __init__(self, n: int, extra_names=(), params=None):
         self.params = params
@@ -163,10 +173,19 @@ class _Log:
         self.segment = np.empty(n, dtype=object)
         self.extra = {k: np.zeros(n) for k in extra_names}
 
+    def _grow(self):
+        def doubled(a):
+            out = np.zeros((2 * max(len(a), 1),) + a.shape[1:], dtype=a.dtype)
+            out[:len(a)] = a
+            return out
+        for name in self._SERIES:
+            setattr(self, name, doubled(getattr(self, name)))
+        self.extra = {k: doubled(v) for k, v in self.extra.items()}
+
     def record(self, t, q, dq, ref, tau, force, segment, extra=None):
         i = self.n
         if i >= len(self.t):
-            return
+            self._grow()
         self.t[i] = t
         self.q[i], self.dq[i] = q, dq
         self.q_ref[i], self.dq_ref[i] = ref[0], ref[1]
@@ -195,7 +214,8 @@ class _Log:
 class Simulation:
     """Runs one dig: model + controller + reference (+ soil coupling, + supervisor).
 
-    ``soil`` (optional) provides build(mbs, handles, model), pre_step(t, q, dq), tip_force(),
+    ``soil`` (optional) provides build(mbs, handles, model), pre_step(t, q, dq, coordinates)
+    (coordinates: the system's ODE2 coordinates and rates, numpy arrays), tip_force(),
     extra_series() -> dict and failure() -> str | None.  ``supervisor`` (optional) provides
     update(t, q, dq, force, reference) -> reference (possibly a re-planned one).
     """
@@ -270,8 +290,6 @@ class Simulation:
         lower = [q - self.solver.joint_limit_margin for q in self.model.params.q_min]
         upper = [q + self.solver.joint_limit_margin for q in self.model.params.q_max]
         node, tree = handles.node, handles.tree
-        coords = exu.OutputVariableType.Coordinates
-        coords_t = exu.OutputVariableType.Coordinates_t
         report_every = max(1, n_steps // 100)
         # The reference is evaluated ahead, for REFERENCE_AHEAD steps at once (evaluate_many:
         # ~20 us a step of per-call numpy overhead saved), on the times t_n + j h; a re-planned
@@ -300,10 +318,17 @@ class Simulation:
             table = ahead["table"]
             return table[0][j], table[1][j], table[2][j]
 
+        data, current = mbs.systemData, exu.ConfigurationType.Current
+        links = []          # the joint node's global coordinate indices, after Assemble
+
         def state_at(t_n):
-            q = np.asarray(mbs.GetNodeOutput(node, coords)) + offsets
-            dq = np.asarray(mbs.GetNodeOutput(node, coords_t))
-            return q, dq
+            # one read of the system's coordinates and rates a step, shared with the soil
+            # (~1 us; node outputs for the links plus the soil's own read cost ~2.5)
+            x, x_t = data.GetODE2Coordinates(current), data.GetODE2Coordinates_t(current)
+            if not links:
+                links.extend(data.GetNodeLTGODE2(node))
+            state["coordinates"] = (x, x_t)
+            return x[links] + offsets, x_t[links]
 
         sample = getattr(self.controller, "sample", None) or _sample_generic(self.controller)
 
@@ -335,7 +360,7 @@ class Simulation:
             if self.soil is not None:
                 # accept the finished step in the soil (elastic states, cut surface) and freeze
                 # the next step's contact data; the force is then the one at t_n
-                self.soil.pre_step(t_n, q, dq)
+                self.soil.pre_step(t_n, q, dq, coordinates=state["coordinates"])
                 extra = self.soil.extra_series()
                 force = self.soil.tip_force()
                 cause = self.soil.failure()

@@ -218,3 +218,21 @@ def test_bias_forces_match_lagrange_by_finite_differences():
                        for e in np.eye(3)])
     expected = dM_dt @ dq - grad_T + dynamics.gravity_torques(q)
     assert np.allclose(dynamics.bias_forces(q, dq), expected, atol=1e-6)
+
+
+def test_log_keeps_every_accepted_step_beyond_its_planned_size():
+    # Retried, shortened steps make a run accept more steps than planned: the log grows
+    # instead of dropping them; every sample comes back once, in order, with its extras.
+    from models.simulation import _Log
+    log = _Log(4, extra_names=("depth",), params=ExcavatorParameters())
+    n = 11
+    for i in range(n):
+        q = np.array([0.5, 2.0, 2.5]) + 1e-3 * i
+        log.record(0.1 * i, q, np.full(3, i), (q, np.zeros(3), np.zeros(3)), np.full(3, -i),
+                   np.array([i, 2.0 * i]), f"seg{i}", {"depth": 0.01 * i})
+    out = log.arrays()
+    assert len(out["t"]) == n and np.array_equal(out["t"], 0.1 * np.arange(n))
+    assert np.array_equal(out["dq"][:, 0], np.arange(n))
+    assert np.array_equal(out["tip_force"][:, 1], 2.0 * np.arange(n))
+    assert list(out["segment"]) == [f"seg{i}" for i in range(n)]
+    assert np.array_equal(out["extra"]["depth"], 0.01 * np.arange(n))

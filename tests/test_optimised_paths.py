@@ -116,8 +116,8 @@ def test_compiled_evaluation_equals_reference(shared_cache, monkeypatch, number,
     checked = {"n": 0, "rock": 0}
     original = SoilCoupling.pre_step
 
-    def pre_step(self, t, q, dq):
-        original(self, t, q, dq)
+    def pre_step(self, t, q, dq, coordinates=None):
+        original(self, t, q, dq, coordinates)
         if self._frozen is None or rng.random() > 0.05:
             return
         q0, qt0 = self._state()

@@ -11,8 +11,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from models.parameters import ExcavatorParameters
 from models.scenario import Rock, paper_scenario
-from studies.run import RunConfig, run_scenario
+from models.simulation import SolverSettings
+from studies.run import RunConfig, build_trajectory, run_scenario
 
 COARSE_MESH = (("h_fine", 0.1), ("h_coarse", 0.3))
 
@@ -46,6 +48,14 @@ def test_clay_resists_more_than_sand_along_scenario_1(runs):
 def test_force_shape_of_fig5_on_scenario_3(runs):
     res = runs("s3-clay", paper_scenario(3, "clay"))
     assert res.success, res.message
+    # This dig has steps whose Newton iteration failed and was retried shorter, so it accepts
+    # more steps than planned: its series still reach the end time (reference end + settle)
+    # to the solver's accumulated round-off (the log once dropped the samples past the plan).
+    h = res.summary["step_size_s"]
+    assert (np.diff(res.t) < 0.99 * h).sum() > 10
+    end = build_trajectory(paper_scenario(3), ExcavatorParameters()).t_end \
+        + SolverSettings().settle_time
+    assert abs(res.t[-1] - end) < 1e-9 * end / h
     f, seg, t = _force(res), res.segment, res.t
     pen, drag, curl = (seg == "penetration"), (seg == "drag"), (seg == "curl")
     # penetration: the force rises (its last-second mean is well above its first-second mean)
