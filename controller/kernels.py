@@ -1,4 +1,5 @@
-"""The ASMPIDF's per-step update compiled (numba): advance to the accepted state, then torque.
+"""The controllers' per-step arithmetic compiled (numba): the ASMPIDF's advance and torque at
+each accepted step, and the implicit hold's torque law inside every Newton iteration.
 
 :meth:`controller.asmpidf.ASMPIDF.sample` calls :func:`asmpidf_sample` once per accepted step
 (models/simulation.py); the plain numpy methods ``advance`` and ``torque`` of the same class
@@ -100,6 +101,64 @@ def asmpidf_sample(x, p, q, dq, q_r, dq_r, t, h, advance, tau):
     _torque(x, p, q, dq, q_r, dq_r, t, tau)
 
 
+# The implicit hold's law (models/implicit_control.py): flat float64 array ``v`` of
+# LAW_SIZE, one 3-vector (boom, arm, bucket) per quantity at these offsets after t_n at 0.
+LAW_QUANTITIES = ("q_r", "dq_r", "ddq_r", "e_n", "int_n", "kp", "ki", "kd", "k1", "k2",
+                  "fuzzy_gain", "s_range", "limit", "offset")
+LAW = {name: 1 + 3 * i for i, name in enumerate(LAW_QUANTITIES)}
+LAW_HAS_LIMIT = 1 + 3 * len(LAW_QUANTITIES)
+LAW_SIZE = LAW_HAS_LIMIT + 1
+_QR, _DQR, _DDQR, _EN, _INTN, _KP, _KI, _KD, _K1, _K2, _G, _SR, _LIM, _OFF = (
+    LAW[name] for name in LAW_QUANTITIES)
+
+
+@njit(cache=True)
+def implicit_law(v, q, q_t, t, gen, jacobian, factor_r, factor_v, want_jacobian):
+    """The joint controllers' torques u (N m) at time t (s) for joint rotations q (rad; the
+    Table 6 angle is q + offset) and rates q_t (rad/s), *added* to gen[0:3]; with
+    ``want_jacobian``, -(factor_r du/dq + factor_v du/dq_t) added to jacobian's diagonal
+    [j, j] (the sign of Exudyn's Jacobian of a force).  The law of models/implicit_control.py
+    from the state frozen at t_n (the reference by its Taylor polynomial, the integral by
+    the trapezoid, Eq. 9, 10, 13, 14, 27; saturated at the torque limit)."""
+    tau = max(t - v[0], 0.0)
+    for j in range(3):
+        q_r = v[_QR + j] + v[_DQR + j] * tau + 0.5 * v[_DDQR + j] * tau * tau
+        dq_r = v[_DQR + j] + v[_DDQR + j] * tau
+        e = q_r - (q[j] + v[_OFF + j])
+        de = dq_r - q_t[j]
+        integral = v[_INTN + j] + 0.5 * tau * (v[_EN + j] + e)
+        k1, k2 = v[_K1 + j], v[_K2 + j]
+        x = (de + k1 * e + k2 * integral) / v[_SR + j]
+        slope = 0.0                     # d u_f / d s: the fuzzy layer's, zero when saturated
+        if x > 1.0:
+            fuzzy = v[_G + j]
+        elif x < -1.0:
+            fuzzy = -v[_G + j]
+        else:
+            fuzzy = v[_G + j] * x
+            slope = v[_G + j] / v[_SR + j]
+        u = v[_KP + j] * e + v[_KI + j] * integral + v[_KD + j] * de + fuzzy
+        # de/dq = -1, dI/dq = -tau/2, ds/dq = -(k1 + k2 tau/2); d de/dq_t = ds/dq_t = -1
+        du_dq = -v[_KP + j] - 0.5 * tau * v[_KI + j] - slope * (k1 + 0.5 * k2 * tau)
+        du_dqt = -v[_KD + j] - slope
+        if v[LAW_HAS_LIMIT] > 0.0 and abs(u) > v[_LIM + j]:
+            u = v[_LIM + j] if u > 0.0 else -v[_LIM + j]
+            du_dq = du_dqt = 0.0
+        gen[j] += u
+        if want_jacobian:
+            jacobian[j, j] -= factor_r * du_dq + factor_v * du_dqt
+
+
+@njit(cache=True)
+def set_implicit_state(v, t_n, q_r, dq_r, ddq_r, e_n, int_n, kp, ki, kd):
+    """Freeze the law's per-step state at t_n (s) into v (the constants are set once)."""
+    v[0] = t_n
+    for j in range(3):
+        v[_QR + j], v[_DQR + j], v[_DDQR + j] = q_r[j], dq_r[j], ddq_r[j]
+        v[_EN + j], v[_INTN + j] = e_n[j], int_n[j]
+        v[_KP + j], v[_KI + j], v[_KD + j] = kp[j], ki[j], kd[j]
+
+
 _WARM = []
 
 
@@ -110,3 +169,6 @@ def warm_up() -> None:
     _WARM.append(True)
     x, p, z = np.zeros(STATE_SIZE), np.ones(PARAM_SIZE), np.zeros(3)
     asmpidf_sample(x, p, z, z, z, z, 0.0, 0.0, True, np.zeros(3))
+    v = np.ones(LAW_SIZE)
+    implicit_law(v, z, z, 0.0, np.zeros(3), np.zeros((3, 3)), 1.0, 1.0, True)
+    set_implicit_state(v, 0.0, z, z, z, z, z, z, z, z)

@@ -125,6 +125,7 @@ class SoilCoupling:
         self._ltg = None                 # global indices of (phi, eta), after Assemble
         self._kernel_args = None         # contact kernel inputs after (q, q_t), per step
         self._force_args = None          # the same with the residual's flags and outputs
+        self._joint_law = None           # the implicit control law, when hosted here
         self.modal_history = []          # (t, eta) of every accepted step, for VTK export
         self.surface_history = []        # (t, heights) every SURFACE_EVERY s, for animation
 
@@ -319,20 +320,37 @@ class SoilCoupling:
                 k_v = k_v + kv_r
         return force, k_r, k_v, slipping, soil_force
 
+    def host_joint_law(self, law) -> bool:
+        """Evaluate the joints' implicit control law (models/implicit_control.py) in this
+        coupling's force and Jacobian user functions, which see the joints already: one
+        Python call a Newton iteration for contact and control.  False (not hosted) for the
+        symbolic backend, whose object has no Python user functions."""
+        if self.backend != "python":
+            return False
+        self._joint_law = law
+        return True
+
     def _force_uf(self, mbs, t, item, q, q_t):
+        # Exudyn passes lists: as arrays, the kernel reads them without numba's list reflection
+        q, q_t = np.asarray(q), np.asarray(q_t)
         args = self._force_args            # the kernel's arguments after (q, q_t), per step
         if args is None:
-            return np.zeros(self._size)
-        # Exudyn passes lists: as arrays, the kernel reads them without numba's list reflection
-        kernels.contact_evaluate(np.asarray(q), np.asarray(q_t), *args)
+            self._gen[:] = 0.0
+        else:
+            kernels.contact_evaluate(q, q_t, *args)
+        if self._joint_law is not None:
+            self._joint_law.add_torques(q, q_t, t, self._gen)
         return self._gen                          # Exudyn copies it
 
     def _jacobian_uf(self, mbs, t, item, q, q_t, f_ode2, f_ode2_t):
+        q, q_t = np.asarray(q), np.asarray(q_t)
         args = self._kernel_args
         if args is None:
-            return np.zeros((self._size, self._size))
-        kernels.contact_evaluate(np.asarray(q), np.asarray(q_t), *args, f_ode2, f_ode2_t, True,
-                                 *self._kernel_out)
+            self._jacobian[:] = 0.0
+        else:
+            kernels.contact_evaluate(q, q_t, *args, f_ode2, f_ode2_t, True, *self._kernel_out)
+        if self._joint_law is not None:
+            self._joint_law.add_jacobian(q, q_t, t, f_ode2, f_ode2_t, self._jacobian)
         return self._jacobian
 
     # ------------------------------------------------------------------ per-step update

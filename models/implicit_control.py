@@ -1,14 +1,14 @@
-"""The joint controllers' torque law inside the implicit solve (Exudyn symbolic user function).
+"""The joint controllers' torque law inside the implicit solve (a compiled force user function).
 
 By default the Simulation samples the controller at the start of each step and holds its torque
 over the step (zero-order hold, models/simulation.py).  That sampled loop is what limits the step
 size: the tuned gains are stable up to a 2.05 ms hold (controller/asmpidf.py, tuned_gains), and
 h = 2 ms lets the bucket joint run away.  With ``SolverSettings.controller_hold = "implicit"``
 the same control law is instead evaluated by Exudyn at the end-of-step state inside every
-Newton iteration, as a symbolic ``forceUserFunction`` of the ``ObjectKinematicTree`` (C++, no
-Python in the iteration).  Only the slow parts stay sampled: the integral state and the
-adaptive gains advance once per accepted step in Python (their ``advance``), and their values at
-t_n are frozen into symbolic variables.  Per joint (Table 6 convention, q = phi + offset):
+Newton iteration, with its analytic Jacobian.  Only the slow parts stay sampled: the integral
+state and the adaptive gains advance once per accepted step in Python (the controllers'
+``advance``), and their values at t_n are frozen into the law's state.  Per joint (Table 6
+convention, q = phi + offset):
 
     tau     = t - t_n
     q_r     = q_r(t_n) + dq_r(t_n) tau + ddq_r(t_n) tau^2 / 2     (Taylor; error ~ jerk h^3/6)
@@ -22,79 +22,103 @@ ASMPIDF, and the PID with k1 = k2 = G = 0) evaluated continuously instead of hel
 holds converge to the same continuous-time law as h -> 0 (tests/test_optimised_paths.py).
 The computed-torque baseline needs M(q) and h(q, dq) and keeps the zero-order hold.
 
+Where it runs: the arithmetic is controller.kernels.implicit_law (numba).  With a soil, the soil
+coupling's force user function, which already sees the joints, adds it (``host_joint_law``):
+one Python call a Newton iteration for contact and control together.  Otherwise (free air,
+or the symbolic contact backend) :meth:`ImplicitJointControl.build` adds an ObjectGenericODE2
+over the joint node that carries nothing but this law.  (It replaced an Exudyn symbolic
+user function on the kinematic tree, whose expression trees were evaluated ~10 times a step,
+with the tree's numerical Jacobian: ~11 % of a coupled run in a perf profile, issue 7.)
+
 One of the few modules that speak Exudyn's API.
 """
 from __future__ import annotations
 
-import exudyn as exu
+import exudyn.itemInterface as eii
+import numpy as np
 
-from models.symbolic import record_user_function
-
-esym = exu.symbolic
-
-# per joint, set once a run: the sliding surface (k1, k2), the fuzzy layer and the torque limit
-_CONSTANTS = ("k1", "k2", "fuzzy_gain", "s_range", "limit")
-# set every accepted step, one symbolic 3-vector each (over the joints): one SetVector call a
-# quantity instead of one SetValue a joint (~0.35 us a call either way)
-_PER_STEP = ("q_r", "dq_r", "ddq_r", "e_n", "int_n", "kp", "ki", "kd")
+from controller import kernels as ck
 
 
 class ImplicitJointControl:
-    """Symbolic torque law of three joints on an ObjectKinematicTree (see module docstring)."""
+    """The torque law of three joints, evaluated inside Newton (see module docstring)."""
 
     def __init__(self, offsets, limited: bool):
-        self.offsets = tuple(float(o) for o in offsets)   # rad: q = phi + offset
         self.limited = bool(limited)
-        self.t_n = esym.Real("t_n", 0.0)
-        self.const = [{name: esym.Real(f"j{j}_{name}", 0.0) for name in _CONSTANTS}
-                      for j in range(3)]
-        self.step = {name: esym.Vector(name, [0.0] * 3) for name in _PER_STEP}
-        self._keep = None
+        self.values = np.zeros(ck.LAW_SIZE)       # the law's state, controller.kernels layout
+        self.values[ck.LAW["offset"]:ck.LAW["offset"] + 3] = np.asarray(offsets, dtype=float)
+        self.values[ck.LAW_HAS_LIMIT] = 1.0 if self.limited else 0.0
+        self.values[ck.LAW["s_range"]:ck.LAW["s_range"] + 3] = 1.0     # until set_state
         self._constants_set = False
+        self._gen = np.zeros(3)
+        self._jacobian = np.zeros((3, 3))
+        ck.warm_up()
 
-    def _torques(self, mbs, t, itemNumber, q, q_t):
-        tau = esym.max(t - self.t_n, 0.0)
-        v = self.step
-        out = []
-        for j in range(3):
-            c = self.const[j]
-            q_r = v["q_r"][j] + v["dq_r"][j] * tau + 0.5 * v["ddq_r"][j] * tau * tau
-            dq_r = v["dq_r"][j] + v["ddq_r"][j] * tau
-            e = q_r - (q[j] + self.offsets[j])
-            de = dq_r - q_t[j]
-            integral = v["int_n"][j] + 0.5 * tau * (v["e_n"][j] + e)
-            s = de + c["k1"] * e + c["k2"] * integral
-            fuzzy = c["fuzzy_gain"] * esym.max(-1.0, esym.min(1.0, s / c["s_range"]))
-            u = v["kp"][j] * e + v["ki"][j] * integral + v["kd"][j] * de + fuzzy
-            if self.limited:
-                u = esym.max(-c["limit"], esym.min(c["limit"], u))
-            out.append(u)
+    @property
+    def offsets(self) -> tuple:
+        """rad: Table 6 angle q = joint rotation phi + offset."""
+        o = ck.LAW["offset"]
+        return tuple(self.values[o:o + 3].tolist())
+
+    # ---- evaluation (plain numpy arrays; what the user functions call) ---------------------
+    def add_torques(self, q, q_t, t, gen) -> None:
+        """Add the torques (N m) at time t (s), joint rotations q (rad) and rates q_t (rad/s;
+        the first three entries are the joints') to gen[0:3]."""
+        ck.implicit_law(self.values, q, q_t, t, gen, self._jacobian, 0.0, 0.0, False)
+
+    def add_jacobian(self, q, q_t, t, factor_r, factor_v, jacobian) -> None:
+        """Add -(factor_r du/dq + factor_v du/dq_t) to jacobian[j, j] (j = 0, 1, 2)."""
+        ck.implicit_law(self.values, q, q_t, t, self._gen, jacobian, factor_r, factor_v, True)
+
+    def torques(self, t, q, q_t) -> np.ndarray:
+        """The torques (N m, (3,)) at t (s), rotations q (rad) and rates q_t (rad/s)."""
+        out = np.zeros(3)
+        self.add_torques(np.asarray(q, float), np.asarray(q_t, float), float(t), out)
         return out
 
-    def build(self, mbs, tree: int) -> None:
-        """Set the law as the kinematic tree's force user function."""
-        user_function, recorded = record_user_function(
-            mbs, self._torques, tree, "forceUserFunction", [("q", 3), ("q_t", 3)], "StdVector")
-        self._keep = (user_function, recorded)        # must live as long as the system
-        mbs.SetObjectParameter(tree, "forceUserFunction", user_function)
+    # ---- Exudyn ----------------------------------------------------------------------------
+    def build(self, mbs, node: int) -> int:
+        """Add an ObjectGenericODE2 over the joint node (no mass, stiffness or damping of its
+        own) whose force user function is this law; returns its index.  Used when no soil
+        coupling hosts the law (:meth:`fem_soil.coupling.SoilCoupling.host_joint_law`)."""
+        zero = np.zeros((3, 3))
+        return mbs.AddObject(eii.ObjectGenericODE2(
+            nodeNumbers=[node], massMatrix=zero, stiffnessMatrix=zero, dampingMatrix=zero,
+            forceUserFunction=self._force_uf, jacobianUserFunction=self._jacobian_uf,
+            visualization=eii.VObjectGenericODE2(show=False)))
 
+    def _force_uf(self, mbs, t, item, q, q_t):
+        gen = self._gen
+        gen[:] = 0.0
+        ck.implicit_law(self.values, np.asarray(q), np.asarray(q_t), t, gen, self._jacobian,
+                        0.0, 0.0, False)
+        return gen                                 # Exudyn copies it
+
+    def _jacobian_uf(self, mbs, t, item, q, q_t, f_ode2, f_ode2_t):
+        jac = self._jacobian
+        jac[:] = 0.0
+        ck.implicit_law(self.values, np.asarray(q), np.asarray(q_t), t, self._gen, jac,
+                        f_ode2, f_ode2_t, True)
+        return jac
+
+    # ---- state -----------------------------------------------------------------------------
     def set_state(self, t_n: float, law: dict, ref) -> None:
         """Freeze the law's state at the accepted time t_n (s): ``law`` from the controller's
-        ``implicit_law()``, ``ref`` = (q_r, dq_r, ddq_r) at t_n."""
-        self.t_n.SetValue(float(t_n))
+        ``implicit_law()``, ``ref`` = (q_r, dq_r, ddq_r) at t_n (float arrays (3,))."""
         if not self._constants_set:
             # constants of both controllers (only kp, ki, kd adapt): set once a run
             limit = law["torque_limit"]
+            v = self.values
             for name, values in (("k1", law["k1"]), ("k2", law["k2"]),
                                  ("fuzzy_gain", law["fuzzy_gain"]), ("s_range", law["s_range"]),
                                  ("limit", (0.0, 0.0, 0.0) if limit is None else limit)):
-                for j, c in enumerate(self.const):
-                    c[name].SetValue(float(values[j]))
+                v[ck.LAW[name]:ck.LAW[name] + 3] = np.asarray(values, dtype=float)
             self._constants_set = True
-        v = self.step
-        v["q_r"].SetVector(ref[0])
-        v["dq_r"].SetVector(ref[1])
-        v["ddq_r"].SetVector(ref[2])
-        for name, key in (("e_n", "e"), ("int_n", "int_e"), ("kp", "kp"), ("ki", "ki"),
-                          ("kd", "kd")):
-            v[name].SetVector(law[key])
+        ck.set_implicit_state(self.values, float(t_n), _f(ref[0]), _f(ref[1]), _f(ref[2]),
+                              _f(law["e"]), _f(law["int_e"]), _f(law["kp"]), _f(law["ki"]),
+                              _f(law["kd"]))
+
+
+def _f(v) -> np.ndarray:
+    """v as a float array (3,), without a copy when it is one."""
+    return v if type(v) is np.ndarray and v.dtype == np.float64 else np.asarray(v, float)

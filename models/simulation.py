@@ -26,6 +26,7 @@ on the soil's).
 from __future__ import annotations
 
 import dataclasses
+import gc
 import math
 import time
 from dataclasses import dataclass, field
@@ -215,7 +216,9 @@ class Simulation:
     """Runs one dig: model + controller + reference (+ soil coupling, + supervisor).
 
     ``soil`` (optional) provides build(mbs, handles, model), pre_step(t, q, dq, coordinates)
-    (coordinates: the system's ODE2 coordinates and rates, numpy arrays), tip_force(),
+    (coordinates: the system's ODE2 coordinates and rates, numpy arrays), optionally
+    host_joint_law(law) -> bool (evaluate the implicit hold's law in its own force user
+    function, models/implicit_control.py), tip_force(),
     extra_series() -> dict and failure() -> str | None.  ``supervisor`` (optional) provides
     update(t, q, dq, force, reference) -> reference (possibly a re-planned one).
     """
@@ -278,10 +281,15 @@ class Simulation:
             from models.implicit_control import ImplicitJointControl
             implicit = ImplicitJointControl(
                 offsets, self.controller.implicit_law()["torque_limit"] is not None)
-            implicit.build(mbs, handles.tree)
         self._implicit = implicit   # outlives the system (its user function is referenced)
         if self.soil is not None:
             self.soil.build(mbs, handles, self.model)
+        # the law runs in the soil's force user function when the soil can host it (one
+        # Python call a Newton iteration for both), else in an object of its own
+        if implicit is not None and not (
+                self.soil is not None and getattr(self.soil, "host_joint_law",
+                                                  lambda law: False)(implicit)):
+            implicit.build(mbs, handles.node)
         extra_names = tuple(self.soil.extra_series()) if self.soil is not None else ()
         log = _Log(n_steps + 2, extra_names, self.model.params)
         self.controller.reset(0.0, q0, np.asarray(dq0, dtype=float))
@@ -390,11 +398,19 @@ class Simulation:
         mbs.Assemble()
         wall0 = time.perf_counter()
         message = "completed"
+        # The callbacks allocate short-lived lists and arrays only (freed by reference
+        # counting); the cycle collector they would trigger every few hundred steps found
+        # nothing to collect and cost ~2 % of the solve (perf profile, issue 7).
+        collecting = gc.isenabled()
+        gc.disable()
         try:
             ok = mbs.SolveDynamic(self._settings(n_steps))
         except Exception as err:  # Exudyn raises RuntimeError/ValueError on solver failure
             ok = False
             message = f"t = {state['t_last'] + h:.4f} s: solver failed ({str(err).strip()[:200]})"
+        finally:
+            if collecting:
+                gc.enable()
         wall = time.perf_counter() - wall0
         if state["failure"] is not None:
             ok, message = False, state["failure"]

@@ -247,21 +247,16 @@ def test_compiled_controller_sample_equals_advance_and_torque(adaptation, limit)
 @pytest.mark.parametrize("name, limit", [("asmpidf", None), ("asmpidf", 3000.0),
                                          ("pid", None)])
 def test_implicit_torque_law_equals_controller_torque(name, limit):
-    # The symbolic law the implicit hold puts in the kinematic tree (models/implicit_control)
+    # The law the implicit hold evaluates inside Newton (models/implicit_control, compiled)
     # against the controller's own torque() at the same state, after a few samples have moved
-    # the integral and the adaptive gains: the same arithmetic, equal to 1e-12.
-    import exudyn as exu
-
+    # the integral and the adaptive gains: the same arithmetic, equal to 1e-12.  Its analytic
+    # Jacobian against central differences of the law (steps 1e-7 rad, 1e-6 rad/s: the
+    # truncation error of a law quadratic in tau is nil, round-off ~1e-9 relative; 1e-6
+    # allowed), in and out of the fuzzy layer and, with a limit, saturated (zero slope).
     from controller.factory import make_controller
-    from controller.kinematics import relative_rotations
-    from models.excavator import ExcavatorModel
     from models.implicit_control import ImplicitJointControl
-    from models.parameters import ExcavatorParameters
-    sc = exu.SystemContainer()
-    mbs = sc.AddSystem()
     q0 = np.array([0.4, 1.9, 2.5])
-    handles = ExcavatorModel(ExcavatorParameters()).build(mbs, q0)
-    offsets = q0 - relative_rotations(q0)
+    offsets = np.array([0.0, np.pi, np.pi])
     controller = make_controller(name, torque_limit=limit)
     controller.reset(0.0, q0, np.zeros(3))
     rng = np.random.default_rng(2)
@@ -272,16 +267,35 @@ def test_implicit_torque_law_equals_controller_torque(name, limit):
         controller.advance(t, q0 + rng.normal(size=3) * 1e-3, rng.normal(size=3) * 1e-2, ref,
                            1e-3)
     law = ImplicitJointControl(offsets, limit is not None)
-    law.build(mbs, handles.tree)
     law.set_state(t, controller.implicit_law(), ref)
-    for tau in (0.0, 3e-4, 2e-3, 4e-3):
-        q, dq = q0 + rng.normal(size=3) * 2e-3, rng.normal(size=3) * 0.05
-        symbolic = np.array(law._keep[0].Evaluate(mbs, t + tau, 0, list(q - offsets), list(dq)))
-        q_r = ref[0] + ref[1] * tau + 0.5 * ref[2] * tau ** 2
-        python = controller.torque(t + tau, q, dq, (q_r, ref[1] + ref[2] * tau, ref[2]))
-        assert np.abs(symbolic - python).max() <= 1e-12 * np.abs(python).max()
-        if limit is not None:
-            assert np.abs(symbolic).max() <= limit
+    saturated = 0
+    for tau in (0.0, 3e-4, 2e-3, 4e-3, 8e-3):
+        for spread in (2e-3, 2e-2):
+            q, dq = q0 + rng.normal(size=3) * spread, rng.normal(size=3) * 25 * spread
+            compiled = law.torques(t + tau, q - offsets, dq)
+            q_r = ref[0] + ref[1] * tau + 0.5 * ref[2] * tau ** 2
+            python = controller.torque(t + tau, q, dq, (q_r, ref[1] + ref[2] * tau, ref[2]))
+            assert np.abs(compiled - python).max() <= 1e-12 * np.abs(python).max()
+            if limit is not None:
+                assert np.abs(compiled).max() <= limit
+                saturated += int(np.abs(compiled).max() == limit)
+            fr, fv = 0.7, 0.3
+            jac = np.zeros((3, 3))
+            law.add_jacobian(q - offsets, dq, t + tau, fr, fv, jac)
+            numeric = np.zeros((3, 3))
+            for k in range(3):
+                for factor, dx, on_rate in ((fr, 1e-7, False), (fv, 1e-6, True)):
+                    d = np.zeros(3)
+                    d[k] = dx
+                    qa, qb = (q - offsets, q - offsets) if on_rate else (q - offsets + d,
+                                                                         q - offsets - d)
+                    va, vb = (dq + d, dq - d) if on_rate else (dq, dq)
+                    numeric[:, k] -= factor * (law.torques(t + tau, qa, va)
+                                               - law.torques(t + tau, qb, vb)) / (2 * dx)
+            assert np.allclose(jac, numeric, rtol=1e-6,
+                               atol=1e-6 * np.abs(numeric).max())
+    if limit is not None:
+        assert saturated > 0
 
 
 def test_implicit_hold_converges_to_the_zero_order_hold(shared_cache):
