@@ -398,9 +398,10 @@ class Simulation:
         mbs.Assemble()
         wall0 = time.perf_counter()
         message = "completed"
-        # The callbacks allocate short-lived lists and arrays only (freed by reference
-        # counting); the cycle collector they would trigger every few hundred steps found
-        # nothing to collect and cost ~2 % of the solve (perf profile, issue 7).
+        # The callbacks allocate short-lived lists and arrays (freed by reference counting);
+        # the cycle collector those allocations trigger every few hundred steps cost 4-6 %
+        # of the solve (issue 7), and a whole run leaves 13 cyclic objects (its closures),
+        # collected once the collector is back on.
         collecting = gc.isenabled()
         gc.disable()
         try:
