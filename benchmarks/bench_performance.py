@@ -32,10 +32,10 @@ Parts (``--parts``, default all; ``--quick`` = rtf userfn modes profile):
     temporary cache directory, vs read back from that cache (scenario 1's block, sand and
     clay); their ratio.  The project cache is not touched.
 ``sweep``
-    Throughput of ``studies.sweep.run_sweep`` on the same small study (penetration-curl,
-    sand and clay x depth 0.16 to 0.30 m in steps of 0.02 m, 2.5 s penetration + 2.5 s curl + 0.5 s settle =
-    5.5 s simulated a run) with 1 and with 2 worker processes (fresh output directories, the
-    FE soil cache warmed first, figures off), and the ratio.
+    Throughput of ``studies.sweep.run_sweep`` on the same small study (both strategies x
+    sand and clay x depth 0.16 to 0.30 m in steps of 0.02 m: 32 whole digs, 11 s simulated
+    a run) with 1 and with 2 worker processes (fresh output directories, the FE soil cache
+    warmed first, figures off), and the ratio.
 ``convergence``
     Step-size convergence of scenarios 1, 2 (sand), 3, 4 (clay) and 5 (rock) for both
     controller holds: zero-order hold at h = 2e-3, 1e-3, 2.5e-4 s and the implicit hold at
@@ -546,14 +546,13 @@ def part_modes(repeats: int, number: int = 1) -> dict:
 
 def bench_study():
     from studies.sweep import Study
-    # 16 runs of ~0.2 s (3.5 s of work): with 4 (the first version, when a run took ~1.5 s)
-    # the ratio fell to 1.69 once runs took ~0.3 s: it then measured mostly the sweep's fixed
-    # cost (the worker pool's start, each worker's first run), not the throughput of a long
-    # study, which is what the goal is about
-    return Study(name="bench-throughput", strategy=("penetration-curl",), soil=("sand", "clay"),
-                 depth=(0.16, 0.18, 0.2, 0.22, 0.24, 0.26, 0.28, 0.3),
-                 param=(("duration.penetration", (2.5,)), ("duration.curl", (2.5,)),
-                        ("solver.settle_time", (0.5,))))
+    # 32 whole digs (both strategies, 11 s simulated, ~0.13 s each at RTF ~100).  The study
+    # grows as the runs get faster: it must measure the throughput of a long study, not the
+    # sweep's fixed cost (the worker pool's start, each worker's first run).  4 runs of ~0.3 s
+    # gave 1.69 for that reason (session 3), and 16 shortened runs of 0.09 s gave 1.71 once a
+    # run took that long (session 4)
+    return Study(name="bench-throughput", strategy=("penetration-curl", "penetration-drag-curl"),
+                 soil=("sand", "clay"), depth=(0.16, 0.18, 0.2, 0.22, 0.24, 0.26, 0.28, 0.3))
 
 
 def part_sweep(repeats: int) -> dict:
@@ -621,8 +620,8 @@ def _sweep_throughput(repeats: int) -> dict:
                      fmt(o["simulated_s_per_wall_s"], ".2f"),
                      fmt(float(np.mean(per_run)) if per_run else None, ".2f"),
                      fmt(float(np.mean(per_cpu)) if per_cpu else None, ".2f")])
-    print_table(f"sweep throughput ({len(points)} runs: 2 soils x 8 depths, 5.5 s simulated a "
-                "run)",
+    print_table(f"sweep throughput ({len(points)} runs: 2 strategies x 2 soils x 8 depths, "
+                "whole digs)",
                 ["workers", "runs", "ok", "wall s", "runs/min", "sim s / wall s",
                  "wall s a run", "CPU s a run"], rows)
     for workers in (1, 2):

@@ -114,11 +114,5 @@ class ImplicitJointControl:
                                  ("limit", (0.0, 0.0, 0.0) if limit is None else limit)):
                 v[ck.LAW[name]:ck.LAW[name] + 3] = np.asarray(values, dtype=float)
             self._constants_set = True
-        ck.set_implicit_state(self.values, float(t_n), _f(ref[0]), _f(ref[1]), _f(ref[2]),
-                              _f(law["e"]), _f(law["int_e"]), _f(law["kp"]), _f(law["ki"]),
-                              _f(law["kd"]))
-
-
-def _f(v) -> np.ndarray:
-    """v as a float array (3,), without a copy when it is one."""
-    return v if type(v) is np.ndarray and v.dtype == np.float64 else np.asarray(v, float)
+        ck.set_implicit_state(self.values, float(t_n), ref[0], ref[1], ref[2], law["e"],
+                              law["int_e"], law["kp"], law["ki"], law["kd"])

@@ -52,6 +52,7 @@ AUTO_STEP = {"zoh": 1e-3, "implicit": 8e-3}
 
 
 REFERENCE_AHEAD = 128   # steps of the reference evaluated at once (Simulation.run)
+ADAPTIVE_RECOVERY_STEPS = 3   # converged steps before a reduced step is doubled (_settings)
 
 
 @dataclass(frozen=True)
@@ -256,6 +257,12 @@ class Simulation:
         # so logs and the controller's sampling stay consistent.
         ss.timeIntegration.adaptiveStep = True
         ss.timeIntegration.minimumStepSize = s.step_size * 1e-3
+        # After a retried step the solver doubles its step again once ADAPTIVE_RECOVERY_STEPS
+        # steps have converged.  Measured at h = 8 ms (issue 7): Exudyn's default 10 kept the
+        # clay scenarios 3 and 4 at reduced steps for 12 % and 18 % of their steps; 3 cuts
+        # that to 5 % and 7 % and their time by 9-10 %, peak forces within 0.3 % of those
+        # with 10 and still within 0.3 % of h/4; 1 moved scenario 4's peak by 1.3 % of h/4.
+        ss.timeIntegration.adaptiveStepRecoverySteps = ADAPTIVE_RECOVERY_STEPS
         # a Jacobian at every step start: the plastic soil contact changes its stiffness, and
         # a stale Jacobian left modified Newton at a different (less converged) solution
         ss.timeIntegration.newton.modifiedNewtonJacUpdatePerStep = True
