@@ -32,6 +32,9 @@ The state is (t_k, e_k, de_k, I_k = int e, s_k, kp_k, ki_k, kd_k) at the last ac
   the previous sample: gains by explicit Euler from the previous sample,
   k_{k+1} = clip(k_k + h * (eta * b * s_k * (e_k | I_k | de_k) - sigma (k_k - k0)), box);
   the integral by the trapezoidal rule, I_{k+1} = I_k + h (e_k + e_{k+1}) / 2.
+* :meth:`ASMPIDF.sample` (t, q, dq, ref, h) is ``advance`` then ``torque`` in one compiled
+  call (controller/kernels.py, tested equal to the two): what the Simulation calls once per
+  accepted step.
 * Anti-windup.  Gains: Eq. 24-26 only integrate, so a gain raised under a load stays raised
   after it (kp raised 10x with ki unchanged moves the integral's pole to ki/kp ~ 0.2 1/s: the
   free-air tuning's bucket sat 1.7 deg off for seconds after the dig); the leakage sigma
