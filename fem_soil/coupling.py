@@ -126,6 +126,7 @@ class SoilCoupling:
         self._kernel_args = None         # contact kernel inputs after (q, q_t), per step
         self._force_args = None          # the same with the residual's flags and outputs
         self._joint_law = None           # the implicit control law, when hosted here
+        self._law_values = np.zeros(0)   # its state array (empty: none hosted)
         self.modal_history = []          # (t, eta) of every accepted step, for VTK export
         self.surface_history = []        # (t, heights) every SURFACE_EVERY s, for animation
 
@@ -328,18 +329,19 @@ class SoilCoupling:
         if self.backend != "python":
             return False
         self._joint_law = law
+        self._law_values = law.values
         return True
 
     def _force_uf(self, mbs, t, item, q, q_t):
         # Exudyn passes lists: as arrays, the kernel reads them without numba's list reflection
         q, q_t = np.asarray(q), np.asarray(q_t)
         args = self._force_args            # the kernel's arguments after (q, q_t), per step
-        if args is None:
+        if args is None:                   # before the first step's data are frozen
             self._gen[:] = 0.0
-        else:
-            kernels.contact_evaluate(q, q_t, *args)
-        if self._joint_law is not None:
-            self._joint_law.add_torques(q, q_t, t, self._gen)
+            if self._joint_law is not None:
+                self._joint_law.add_torques(q, q_t, t, self._gen)
+        else:                              # contact and hosted joint law in one call
+            kernels.contact_and_joint_law(q, q_t, *args, self._law_values, t)
         return self._gen                          # Exudyn copies it
 
     def _jacobian_uf(self, mbs, t, item, q, q_t, f_ode2, f_ode2_t):
@@ -347,10 +349,11 @@ class SoilCoupling:
         args = self._kernel_args
         if args is None:
             self._jacobian[:] = 0.0
+            if self._joint_law is not None:
+                self._joint_law.add_jacobian(q, q_t, t, f_ode2, f_ode2_t, self._jacobian)
         else:
-            kernels.contact_evaluate(q, q_t, *args, f_ode2, f_ode2_t, True, *self._kernel_out)
-        if self._joint_law is not None:
-            self._joint_law.add_jacobian(q, q_t, t, f_ode2, f_ode2_t, self._jacobian)
+            kernels.contact_and_joint_law(q, q_t, *args, f_ode2, f_ode2_t, True,
+                                          *self._kernel_out, self._law_values, t)
         return self._jacobian
 
     # ------------------------------------------------------------------ per-step update
@@ -394,10 +397,12 @@ class SoilCoupling:
                 point.set_frozen(new["array"][k], new["shapes"][2 * k:2 * k + 2])
 
     def _accepted(self, rock_pen, old, areas):
-        """Bookkeeping of the step just accepted: the forces for the log, the resistance that
-        bounded them, the rock check and the volumes the cut removed."""
-        forces = self._forces
-        self._last = dict(forces=forces.copy(), rock_pen=float(rock_pen))
+        """Bookkeeping of the step just accepted: the forces for the log (the resultant on the
+        bucket and the outer surface's, as floats), the resistance that bounded them, the
+        rock check and the volumes the cut removed."""
+        (f0x, f0y), (f1x, f1y), (f2x, f2y) = self._forces.tolist()
+        self._last = dict(tip=(f0x + f1x + f2x, f0y + f1y + f2y),
+                          heel=math.hypot(f1x + f2x, f1y + f2y), rock_pen=float(rock_pen))
         self._accepted_f_max = sum(old["f_max"].tolist())
         if rock_pen > self.settings.max_rock_penetration:
             self._failure = (f"bucket tip penetrated the rock by {1e3 * rock_pen:.1f} mm "
@@ -412,24 +417,23 @@ class SoilCoupling:
     def _resist(self, fz, q, dt):
         """The new step's soil resistances f_max (N) at the three points: the FEE at the edge,
         the bearing capacity under the outer surface; and the edge's filtered direction."""
-        s = self.settings
-        v = fz["edge_velocity"]
-        a = min(1.0, dt / s.direction_time)
+        vx, vy = fz["edge_velocity"].tolist()
+        a = min(1.0, dt / self.settings.direction_time)
         vf = self._v_filtered
-        vf[0] += a * (v[0] - vf[0])
-        vf[1] += a * (v[1] - vf[1])
-        f_max = fz["f_max"]
-        f_max[:] = 0.0
+        fx, fy = vf.tolist()
+        vf[0], vf[1] = fx + a * (vx - fx), fy + a * (vy - fy)
+        r0 = r1 = r2 = 0.0
         if self.reaction != "elastic":
             d0, d1, d2 = fz["depth"].tolist()
             if d0 > 0.0 and self.cutting_force is not None:
-                f_max[0] = self.cutting_force(fz["relative"][0], vf, q[:3], d0, dt)
-            if self.bearing_pressure is not None:
-                breadth = self.width * s.heel_breadth
-                if d1 > 0.0:
-                    f_max[1] = self.bearing_pressure(d1) * breadth
-                if d2 > 0.0:
-                    f_max[2] = self.bearing_pressure(d2) * breadth
+                r0 = self.cutting_force(fz["relative"][0], vf, q[:3], d0, dt)
+            bearing = self.bearing_pressure
+            if bearing is not None:
+                breadth = self.width * self.settings.heel_breadth
+                r1 = bearing(d1) * breadth if d1 > 0.0 else 0.0
+                r2 = bearing(d2) * breadth if d2 > 0.0 else 0.0
+        f_max = fz["f_max"]
+        f_max[0], f_max[1], f_max[2] = r0, r1, r2
         fz["array"][:, _F_MAX] = f_max
 
     def _make_buffers(self):
@@ -478,22 +482,18 @@ class SoilCoupling:
         last accepted state: the paper's bucket-soil reaction force."""
         if self._last is None:
             return np.zeros(2)
-        f = self._last["forces"]
-        return np.array([f[0, 0] + f[1, 0] + f[2, 0], f[0, 1] + f[1, 1] + f[2, 1]])
+        return np.array(self._last["tip"])
 
     def extra_series(self) -> dict:
+        """The per-step series the Simulation logs (the frozen step's depth of cut and edge
+        resistance, the last accepted step's forces and rock penetration, volumes)."""
         fz = self._frozen
         last = self._last
-        if last:
-            f = last["forces"]
-            heel = math.hypot(f[1, 0] + f[2, 0], f[1, 1] + f[2, 1])     # outer surface
-        else:
-            heel = 0.0
-        return dict(depth_of_cut=float(fz["depth"][0]) if fz else 0.0,
-                    cutting_resistance=float(fz["f_max"][0]) if fz else 0.0,
-                    heel_force=heel,
+        return dict(depth_of_cut=fz["depth"].item(0) if fz else 0.0,
+                    cutting_resistance=fz["f_max"].item(0) if fz else 0.0,
+                    heel_force=last["heel"] if last else 0.0,              # outer surface
                     rock_penetration=last["rock_pen"] if last else 0.0,
-                    soil_displacement_y=float(fz["displacement"][0, 1]) if fz else 0.0,
+                    soil_displacement_y=fz["displacement"].item(0, 1) if fz else 0.0,
                     collected_volume=float(self.collected_volume))
 
     def failure(self):

@@ -53,6 +53,7 @@ AUTO_STEP = {"zoh": 1e-3, "implicit": 8e-3}
 
 REFERENCE_AHEAD = 128   # steps of the reference evaluated at once (Simulation.run)
 ADAPTIVE_RECOVERY_STEPS = 3   # converged steps before a reduced step is doubled (_settings)
+NEWTON_MAX_ITERATIONS = 12    # Newton iterations before a step is retried shorter (_settings)
 
 
 @dataclass(frozen=True)
@@ -263,6 +264,12 @@ class Simulation:
         # that to 5 % and 7 % and their time by 9-10 %, peak forces within 0.3 % of those
         # with 10 and still within 0.3 % of h/4; 1 moved scenario 4's peak by 1.3 % of h/4.
         ss.timeIntegration.adaptiveStepRecoverySteps = ADAPTIVE_RECOVERY_STEPS
+        # A step that does not converge within NEWTON_MAX_ITERATIONS is retried shorter.
+        # Every step of scenarios 1-5 (h = 8 ms) that converged within Exudyn's default 25
+        # converged within 12: identical step sequences and peak forces, and the failing
+        # steps (Newton cycling, benchmarks/README.md) give up sooner: clay 3-5 % faster.
+        # With 10 or fewer some converging steps are cut short and the results change.
+        ss.timeIntegration.newton.maxIterations = NEWTON_MAX_ITERATIONS
         # a Jacobian at every step start: the plastic soil contact changes its stiffness, and
         # a stale Jacobian left modified Newton at a different (less converged) solution
         ss.timeIntegration.newton.modifiedNewtonJacUpdatePerStep = True
@@ -361,11 +368,14 @@ class Simulation:
                 return True
             q, dq = state_at(t_n)
             q_list = q.tolist()          # floats: the checks cost ~1 us, numpy's ~10 us
-            if not all(map(math.isfinite, q_list + dq.tolist())):
+            # a NaN or infinity anywhere makes the sum one (a finite state of ~1e308 too,
+            # which would be a failed run anyway)
+            if not math.isfinite(sum(q_list) + sum(dq.tolist())):
                 return fail(t_n, "the state became NaN or infinite")
-            bad = [k for k in range(3) if not lower[k] <= q_list[k] <= upper[k]]
-            if bad:
-                k = bad[0]
+            q0, q1, q2 = q_list
+            if not (lower[0] <= q0 <= upper[0] and lower[1] <= q1 <= upper[1]
+                    and lower[2] <= q2 <= upper[2]):
+                k = next(k for k in range(3) if not lower[k] <= q_list[k] <= upper[k])
                 return fail(t_n, f"{JOINT_NAMES[k]} joint left its limits: q = {q[k]:.4f} rad "
                                  f"({math.degrees(q[k]):.1f} deg), allowed "
                                  f"[{math.degrees(self.model.params.q_min[k]):.0f}, "
@@ -387,7 +397,7 @@ class Simulation:
             ref = reference_at(ref_obj, t_n)
             tau = sample(t_n, q, dq, ref,
                          t_n - state["t_last"] if state["t_last"] >= 0.0 else None)
-            if not all(map(math.isfinite, tau.tolist())):
+            if not math.isfinite(sum(tau.tolist())):
                 return fail(t_n, "the controller returned a NaN or infinite torque")
             if implicit is None:
                 mbs_.SetObjectParameter(tree, "jointForceVector", tau)
