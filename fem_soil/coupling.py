@@ -127,6 +127,7 @@ class SoilCoupling:
         self._force_args = None          # the same with the residual's flags and outputs
         self._joint_law = None           # the implicit control law, when hosted here
         self._law_values = np.zeros(0)   # its state array (empty: none hosted)
+        self._depth_points = (np.zeros(3), np.zeros(3))   # depth_of_cut's work arrays
         self.modal_history = []          # (t, eta) of every accepted step, for VTK export
         self.surface_history = []        # (t, heights) every SURFACE_EVERY s, for animation
 
@@ -465,10 +466,16 @@ class SoilCoupling:
         self._flip = 0
 
     def depth_of_cut(self, point) -> float:
-        """Depth of a point below the intact surface within the look-ahead on both sides (m)."""
+        """Depth of a point below the intact surface within the look-ahead on both sides (m):
+        CutSurface.height at x - la, x, x + la by the compiled interpolation (the obstacle
+        supervisor asks every step)."""
         la = self.settings.cut_lookahead
-        xs = np.array([point[0] - la, point[0], point[0] + la])
-        return max(0.0, float(np.max(self.surface.height(xs))) - float(point[1]))
+        x = float(point[0])
+        xs, heights = self._depth_points
+        xs[0], xs[1], xs[2] = x - la, x, x + la
+        surface = self.surface
+        kernels.surface_heights(surface.x, surface.h, surface.ground_y, xs, heights)
+        return max(0.0, max(heights.tolist()) - float(point[1]))
 
     # ------------------------------------------------------------------ outputs
     def cutting_resistance(self) -> float:

@@ -70,7 +70,7 @@ def test_compiled_laws_equal_numpy_laws():
 def _frozen_reference(coupling, q):
     """The per-step frozen data of SoilCoupling._freeze computed plainly from the public
     per-point functions (numpy kinematics, ReducedSoil.shape_and_residual, np.linalg.inv,
-    depth_of_cut), for the accepted state q = (phi, eta)."""
+    CutSurface.height), for the accepted state q = (phi, eta)."""
     s = coupling.settings
     fz = coupling._frozen
     out = []
@@ -84,8 +84,16 @@ def _frozen_reference(coupling, q):
         out.append(dict(shape=shape, C=C, K=K, r=r, anchor=r - delta,
                         damping=s.contact_damping_ratio * 2 * np.sqrt(K[1, 1] * s.bucket_mass),
                         f_dir=stored / np.linalg.norm(stored) if np.any(stored) else np.zeros(2),
-                        depth=coupling.depth_of_cut(r)))
+                        depth=_depth_reference(coupling, r)))
     return out
+
+
+def _depth_reference(coupling, r):
+    """Depth (m) of point r below the intact surface within the look-ahead either side, with
+    numpy's interpolation (CutSurface.height); SoilCoupling.depth_of_cut is compiled."""
+    la = coupling.settings.cut_lookahead
+    heights = coupling.surface.height(np.array([r[0] - la, r[0], r[0] + la]))
+    return max(0.0, float(heights.max()) - float(r[1]))
 
 
 def _check_frozen(coupling, q):
@@ -100,7 +108,8 @@ def _check_frozen(coupling, q):
                           (row[[col["anchor_x"], col["anchor_y"]]], ref["anchor"]),
                           (row[col["damping"]], ref["damping"]),
                           (row[[col["fdir_x"], col["fdir_y"]]], ref["f_dir"]),
-                          (fz["depth"][k], ref["depth"])):
+                          (fz["depth"][k], ref["depth"]),
+                          (coupling.depth_of_cut(ref["r"]), ref["depth"])):
             assert np.abs(np.asarray(got) - want).max() <= 1e-10 * max(np.abs(want).max(), 1e-9)
 
 
