@@ -307,7 +307,7 @@ class Simulation:
         extra_names = tuple(self.soil.extra_series()) if self.soil is not None else ()
         log = _Log(n_steps + 2, extra_names, self.model.params)
         self.controller.reset(0.0, q0, np.asarray(dq0, dtype=float))
-        state = dict(t_last=-1.0, t_accepted=0.0, failure=None, tau=np.zeros(3),
+        state = dict(t_last=-1.0, failure=None, tau=np.zeros(3),
                      ref=self.reference)
         lower = [q - self.solver.joint_limit_margin for q in self.model.params.q_min]
         upper = [q + self.solver.joint_limit_margin for q in self.model.params.q_max]
@@ -341,6 +341,7 @@ class Simulation:
             return table[0][j], table[1][j], table[2][j]
 
         data, current = mbs.systemData, exu.ConfigurationType.Current
+        start_of_step = exu.ConfigurationType.StartOfStep
         links = []          # the joint node's global coordinate indices, after Assemble
 
         def state_at(t_n):
@@ -358,12 +359,8 @@ class Simulation:
             state["failure"] = f"t = {t_n:.4f} s: {cause}"
             return False
 
-        def post_step(mbs_, t_accepted):
-            state["t_accepted"] = t_accepted          # end time of the step just accepted
-            return True
-
         def pre_step(mbs_, t_end_of_step):
-            t_n = state["t_accepted"]                 # time of the accepted start-of-step state
+            t_n = data.GetTime(start_of_step)         # time of the accepted start-of-step state
             if t_n <= state["t_last"] + 1e-12:        # a retried step: nothing advances again
                 return True
             q, dq = state_at(t_n)
@@ -411,7 +408,6 @@ class Simulation:
             return True
 
         mbs.SetPreStepUserFunction(pre_step)
-        mbs.SetPostStepUserFunction(post_step)
         mbs.Assemble()
         wall0 = time.perf_counter()
         message = "completed"
@@ -435,7 +431,7 @@ class Simulation:
         elif not ok and message == "completed":
             message = f"t = {state['t_last'] + h:.4f} s: the solver did not converge"
         if ok:
-            t_n = state["t_accepted"]
+            t_n = data.GetTime(current)               # the end: the last accepted state
             q, dq = state_at(t_n)
             force = self.soil.tip_force() if self.soil is not None else np.zeros(2)
             ref = state["ref"].evaluate(t_n)
