@@ -265,10 +265,10 @@ class Simulation:
         # with 10 and still within 0.3 % of h/4; 1 moved scenario 4's peak by 1.3 % of h/4.
         ss.timeIntegration.adaptiveStepRecoverySteps = ADAPTIVE_RECOVERY_STEPS
         # A step that does not converge within NEWTON_MAX_ITERATIONS is retried shorter.
-        # Every step of scenarios 1-5 (h = 8 ms) that converged within Exudyn's default 25
-        # converged within 12: identical step sequences and peak forces, and the failing
-        # steps (Newton cycling, benchmarks/README.md) give up sooner: clay 3-5 % faster.
-        # With 10 or fewer some converging steps are cut short and the results change.
+        # Measured at h = 8 ms against Exudyn's default 25: the same steps and peak forces in
+        # scenarios 1, 3, 4 and 5, and in scenario 2 the same peak with 3 more accepted steps
+        # (one step needed more); the failing steps (Newton cycling, benchmarks/README.md)
+        # give up sooner: clay 3-5 % faster.  With 10, scenario 4's and 5's peaks change.
         ss.timeIntegration.newton.maxIterations = NEWTON_MAX_ITERATIONS
         # a Jacobian at every step start: the plastic soil contact changes its stiffness, and
         # a stale Jacobian left modified Newton at a different (less converged) solution
