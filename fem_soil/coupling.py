@@ -427,6 +427,7 @@ class SoilCoupling:
         if self.reaction != "elastic":
             d0, d1, d2 = fz["depth"].tolist()
             if d0 > 0.0 and self.cutting_force is not None:
+                # vf: the filter's own array, which the callback reads and does not keep
                 r0 = self.cutting_force(fz["relative"][0], vf, q[:3], d0, dt)
             bearing = self.bearing_pressure
             if bearing is not None:

@@ -13,8 +13,8 @@ the same t_n and does not advance them again).  The torque is then applied in on
 * ``implicit`` (default for the ASMPIDF and the PID): the same control law evaluated by Exudyn
   inside the Newton iteration at the end-of-step state (models/implicit_control.py); only the
   integral and the gains are sampled.  No hold delay, so the step is set by accuracy: h = 8 ms
-  agrees with h = 2 ms within 0.5 % in peak force on the soil scenarios 1-4 (README,
-  Performance); at 10 ms scenario 4 is off by 2.4 %.
+  agrees with h = 2 ms within 0.4 % in peak force on the soil scenarios 1-4 (README,
+  Performance).
 
 The soil contact, which is stiff, is never held: it acts inside the Newton iteration
 (fem_soil coupling).
@@ -44,10 +44,12 @@ from models.parameters import ParameterError, ParameterSet, param
 CONTROLLER_HOLDS = ("auto", "zoh", "implicit")
 # Default step per hold (SolverSettings.step_size = 0): the largest whose results agree with a
 # 4x smaller step within 1 % in peak tip force and steady-state error on the soil scenarios
-# 1-4 (benchmarks/bench_performance.py, convergence; README, Performance): implicit 8 ms
-# (10 ms misses by 2.4 % in scenario 4).  The zero-order hold cannot go beyond ~2 ms: the
-# tuned loop is stable up to a 2.05 ms hold.  The rock scenarios 5 and 6 meet the criterion
-# at no affordable step (the impact on a 1e8 N/m penalty, README, Performance).
+# 1-4 (benchmarks/bench_performance.py, convergence; README, Performance): implicit 8 ms.
+# 10 ms meets it too since ADAPTIVE_RECOVERY_STEPS (0.19-0.80 %) but missed it before (2.4 %
+# in scenario 4), and clay's peaks scatter by 1-3 % against the finest step, so 8 ms keeps a
+# margin.  The zero-order hold cannot go beyond ~2 ms: the tuned loop is stable up to a
+# 2.05 ms hold.  The rock scenarios 5 and 6 meet the criterion at no affordable step (the
+# impact on a 1e8 N/m penalty, README, Performance).
 AUTO_STEP = {"zoh": 1e-3, "implicit": 8e-3}
 
 
