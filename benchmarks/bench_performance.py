@@ -33,7 +33,7 @@ Parts (``--parts``, default all; ``--quick`` = rtf userfn modes profile):
     clay); their ratio.  The project cache is not touched.
 ``sweep``
     Throughput of ``studies.sweep.run_sweep`` on the same small study (both strategies x
-    sand and clay x depth 0.16 to 0.30 m in steps of 0.02 m: 32 whole digs, 11 s simulated
+    sand and clay x depth 0.15 to 0.30 m in steps of 0.01 m: 64 whole digs, 11 s simulated
     a run) with 1 and with 2 worker processes (fresh output directories, the FE soil cache
     warmed first, figures off), and the ratio.
 ``convergence``
@@ -546,13 +546,14 @@ def part_modes(repeats: int, number: int = 1) -> dict:
 
 def bench_study():
     from studies.sweep import Study
-    # 32 whole digs (both strategies, 11 s simulated, ~0.13 s each at RTF ~100).  The study
+    # 64 whole digs (both strategies, 11 s simulated, ~0.13 s each at RTF ~100).  The study
     # grows as the runs get faster: it must measure the throughput of a long study, not the
     # sweep's fixed cost (the worker pool's start, each worker's first run).  4 runs of ~0.3 s
-    # gave 1.69 for that reason (session 3), and 16 shortened runs of 0.09 s gave 1.71 once a
-    # run took that long (session 4)
+    # gave 1.69 for that reason (session 3); 16 shortened runs of 0.09 s gave 1.71 and 32
+    # whole digs 1.76-1.90, depending on the machine's load (session 4)
     return Study(name="bench-throughput", strategy=("penetration-curl", "penetration-drag-curl"),
-                 soil=("sand", "clay"), depth=(0.16, 0.18, 0.2, 0.22, 0.24, 0.26, 0.28, 0.3))
+                 soil=("sand", "clay"),
+                 depth=tuple(float(d) for d in np.round(np.arange(0.15, 0.305, 0.01), 3)))
 
 
 def part_sweep(repeats: int) -> dict:
@@ -620,8 +621,8 @@ def _sweep_throughput(repeats: int) -> dict:
                      fmt(o["simulated_s_per_wall_s"], ".2f"),
                      fmt(float(np.mean(per_run)) if per_run else None, ".2f"),
                      fmt(float(np.mean(per_cpu)) if per_cpu else None, ".2f")])
-    print_table(f"sweep throughput ({len(points)} runs: 2 strategies x 2 soils x 8 depths, "
-                "whole digs)",
+    print_table(f"sweep throughput ({len(points)} runs: 2 strategies x 2 soils x "
+                f"{len(study.depth)} depths, whole digs)",
                 ["workers", "runs", "ok", "wall s", "runs/min", "sim s / wall s",
                  "wall s a run", "CPU s a run"], rows)
     for workers in (1, 2):

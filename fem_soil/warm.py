@@ -1,4 +1,4 @@
-"""Load every compiled (numba) kernel of the soil model once, at import.
+"""Load every compiled (numba) kernel of the soil model and the controllers once, at import.
 
 Imported by the sweep's forkserver (studies/sweep.py, ``_PRELOAD``): the worker processes it
 forks then start with the kernels in memory; otherwise each worker loads them from numba's
@@ -7,7 +7,9 @@ harmless (a few tenths of a second once per process).
 """
 from __future__ import annotations
 
+from controller import kernels as controller_kernels
 from fem_soil import cutting, kernels
 
 kernels.warm_up()
 cutting.warm_up()
+controller_kernels.warm_up()
