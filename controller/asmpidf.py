@@ -222,11 +222,20 @@ class ASMPIDF:
         self.k0 = np.vstack([_field(g, "kp0"), _field(g, "ki0"), _field(g, "kd0")])
         self.leakage, self.k_min, self.k_max = adaptation.arrays(self.k0)
         self.torque_limit = torque_limits(torque_limit)
+        # the constants in the compiled kernel's layout, read here: the gains, adaptation and
+        # limit are fixed once the controller is built
         self._p = self._parameters()
         # the state at the last sample, one flat array (controller/kernels.py layout) that
         # both the numpy methods and the compiled sample() update in place, through views
-        x = np.zeros(ck.STATE_SIZE)
-        self._x = x
+        self._x = np.zeros(ck.STATE_SIZE)
+        self._bind()
+        self.reset(0.0, np.zeros(3), np.zeros(3))
+
+    _VIEWS = ("_e", "_de", "_int", "_k", "_s", "_u_pid", "_u_f", "_u_raw", "_law")
+
+    def _bind(self) -> None:
+        """The named views of the state array ``_x`` and the implicit law's dict of them."""
+        x = self._x
         self._e, self._de, self._int = x[ck.E:ck.E + 3], x[ck.DE:ck.DE + 3], x[ck.INT:ck.INT + 3]
         self._k = x[ck.K:ck.K + 9].reshape(3, 3)
         self._s, self._u_pid = x[ck.S:ck.S + 3], x[ck.U_PID:ck.U_PID + 3]
@@ -236,7 +245,15 @@ class ASMPIDF:
         self._law = dict(t=0.0, e=self._e, int_e=self._int, kp=kp, ki=ki, kd=kd, k1=self.k1,
                          k2=self.k2, fuzzy_gain=self.fuzzy_gain, s_range=self.s_range,
                          torque_limit=self.torque_limit)
-        self.reset(0.0, np.zeros(3), np.zeros(3))
+
+    def __getstate__(self) -> dict:
+        # a copy or a pickle carries the state array only; its views are made anew
+        # (copied separately they would no longer be views of it)
+        return {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind()
 
     def _parameters(self) -> np.ndarray:
         """The constants in the compiled kernel's flat layout (controller/kernels.py)."""

@@ -15,8 +15,9 @@ Layouts (flat float64 arrays, built by ASMPIDF; joint j = 0, 1, 2 = boom, arm, b
 * parameters ``p`` (PARAM_SIZE): k1(3), k2(3), b(3), eta(3 x 3), fuzzy_gain(3), s_range(3),
   k0(3 x 3), leakage(3), k_min(3 x 3), k_max(3 x 3), torque limit(3), has_limit.
 * the implicit hold's law ``v`` (LAW_SIZE, built by models/implicit_control.py): t_n, then
-  one 3-vector per name of LAW_QUANTITIES, then has_limit.  :func:`implicit_law` runs in the
-  soil coupling's force and Jacobian user functions (or the law's own object in free air);
+  one 3-vector per name of LAW_QUANTITIES, then has_limit.  :func:`implicit_law` and
+  :func:`implicit_law_jacobian` run in the soil coupling's force and Jacobian user
+  functions (or the law's own object in free air);
   it is tested against the controllers' ``torque`` (1e-12) and its Jacobian against central
   differences (tests/test_optimised_paths.py).
 """
@@ -118,40 +119,55 @@ _QR, _DQR, _DDQR, _EN, _INTN, _KP, _KI, _KD, _K1, _K2, _G, _SR, _LIM, _OFF = (
 
 
 @njit(cache=True)
-def implicit_law(v, q, q_t, t, gen, jacobian, factor_r, factor_v, want_jacobian):
+def _implicit_joint(v, j, q, q_t, tau):
+    """Joint j's torque u (N m) and its derivatives du/dq, du/dq_t of the implicit law at
+    tau = t - t_n (s); see :func:`implicit_law`."""
+    q_r = v[_QR + j] + v[_DQR + j] * tau + 0.5 * v[_DDQR + j] * tau * tau
+    dq_r = v[_DQR + j] + v[_DDQR + j] * tau
+    e = q_r - (q[j] + v[_OFF + j])
+    de = dq_r - q_t[j]
+    integral = v[_INTN + j] + 0.5 * tau * (v[_EN + j] + e)
+    k1, k2 = v[_K1 + j], v[_K2 + j]
+    x = (de + k1 * e + k2 * integral) / v[_SR + j]
+    slope = 0.0                     # d u_f / d s: the fuzzy layer's, zero when saturated
+    if x > 1.0:
+        fuzzy = v[_G + j]
+    elif x < -1.0:
+        fuzzy = -v[_G + j]
+    else:
+        fuzzy = v[_G + j] * x
+        slope = v[_G + j] / v[_SR + j]
+    u = v[_KP + j] * e + v[_KI + j] * integral + v[_KD + j] * de + fuzzy
+    # de/dq = -1, dI/dq = -tau/2, ds/dq = -(k1 + k2 tau/2); d de/dq_t = ds/dq_t = -1
+    du_dq = -v[_KP + j] - 0.5 * tau * v[_KI + j] - slope * (k1 + 0.5 * k2 * tau)
+    du_dqt = -v[_KD + j] - slope
+    if v[LAW_HAS_LIMIT] > 0.0 and abs(u) > v[_LIM + j]:
+        u = v[_LIM + j] if u > 0.0 else -v[_LIM + j]
+        du_dq = du_dqt = 0.0
+    return u, du_dq, du_dqt
+
+
+@njit(cache=True)
+def implicit_law(v, q, q_t, t, gen):
     """The joint controllers' torques u (N m) at time t (s) for joint rotations q (rad; the
-    Table 6 angle is q + offset) and rates q_t (rad/s), *added* to gen[0:3]; with
-    ``want_jacobian``, -(factor_r du/dq + factor_v du/dq_t) added to jacobian's diagonal
-    [j, j] (the sign of Exudyn's Jacobian of a force).  The law of models/implicit_control.py
-    from the state frozen at t_n (the reference by its Taylor polynomial, the integral by
-    the trapezoid, Eq. 9, 10, 13, 14, 27; saturated at the torque limit)."""
+    Table 6 angle is q + offset) and rates q_t (rad/s), *added* to gen[0:3].  The law of
+    models/implicit_control.py from the state frozen at t_n (the reference by its Taylor
+    polynomial, the integral by the trapezoid, Eq. 9, 10, 13, 14, 27; saturated at the
+    torque limit)."""
     tau = max(t - v[0], 0.0)
     for j in range(3):
-        q_r = v[_QR + j] + v[_DQR + j] * tau + 0.5 * v[_DDQR + j] * tau * tau
-        dq_r = v[_DQR + j] + v[_DDQR + j] * tau
-        e = q_r - (q[j] + v[_OFF + j])
-        de = dq_r - q_t[j]
-        integral = v[_INTN + j] + 0.5 * tau * (v[_EN + j] + e)
-        k1, k2 = v[_K1 + j], v[_K2 + j]
-        x = (de + k1 * e + k2 * integral) / v[_SR + j]
-        slope = 0.0                     # d u_f / d s: the fuzzy layer's, zero when saturated
-        if x > 1.0:
-            fuzzy = v[_G + j]
-        elif x < -1.0:
-            fuzzy = -v[_G + j]
-        else:
-            fuzzy = v[_G + j] * x
-            slope = v[_G + j] / v[_SR + j]
-        u = v[_KP + j] * e + v[_KI + j] * integral + v[_KD + j] * de + fuzzy
-        # de/dq = -1, dI/dq = -tau/2, ds/dq = -(k1 + k2 tau/2); d de/dq_t = ds/dq_t = -1
-        du_dq = -v[_KP + j] - 0.5 * tau * v[_KI + j] - slope * (k1 + 0.5 * k2 * tau)
-        du_dqt = -v[_KD + j] - slope
-        if v[LAW_HAS_LIMIT] > 0.0 and abs(u) > v[_LIM + j]:
-            u = v[_LIM + j] if u > 0.0 else -v[_LIM + j]
-            du_dq = du_dqt = 0.0
+        u, _, _ = _implicit_joint(v, j, q, q_t, tau)
         gen[j] += u
-        if want_jacobian:
-            jacobian[j, j] -= factor_r * du_dq + factor_v * du_dqt
+
+
+@njit(cache=True)
+def implicit_law_jacobian(v, q, q_t, t, factor_r, factor_v, jacobian):
+    """-(factor_r du/dq + factor_v du/dq_t) of :func:`implicit_law` *added* to jacobian's
+    diagonal [j, j] (the sign of Exudyn's Jacobian of a force)."""
+    tau = max(t - v[0], 0.0)
+    for j in range(3):
+        _, du_dq, du_dqt = _implicit_joint(v, j, q, q_t, tau)
+        jacobian[j, j] -= factor_r * du_dq + factor_v * du_dqt
 
 
 @njit(cache=True)
@@ -175,5 +191,6 @@ def warm_up() -> None:
     x, p, z = np.zeros(STATE_SIZE), np.ones(PARAM_SIZE), np.zeros(3)
     asmpidf_sample(x, p, z, z, z, z, 0.0, 0.0, True, np.zeros(3))
     v = np.ones(LAW_SIZE)
-    implicit_law(v, z, z, 0.0, np.zeros(3), np.zeros((3, 3)), 1.0, 1.0, True)
+    implicit_law(v, z, z, 0.0, np.zeros(3))
+    implicit_law_jacobian(v, z, z, 0.0, 1.0, 1.0, np.zeros((3, 3)))
     set_implicit_state(v, 0.0, z, z, z, z, z, z, z, z)

@@ -51,6 +51,7 @@ import exudyn as exu
 import exudyn.itemInterface as eii
 import numpy as np
 
+from controller import kernels as controller_kernels
 from fem_soil import contact, kernels
 
 REACTION_MODELS = ("combined", "fee", "elastic")
@@ -126,7 +127,6 @@ class SoilCoupling:
         self._kernel_args = None         # contact kernel inputs after (q, q_t), per step
         self._force_args = None          # the same with the residual's flags and outputs
         self._joint_law = None           # the implicit control law, when hosted here
-        self._law_values = np.zeros(0)   # its state array (empty: none hosted)
         self._depth_points = (np.zeros(3), np.zeros(3))   # depth_of_cut's work arrays
         self.modal_history = []          # (t, eta) of every accepted step, for VTK export
         self.surface_history = []        # (t, heights) every SURFACE_EVERY s, for animation
@@ -135,6 +135,7 @@ class SoilCoupling:
     def build(self, mbs, handles, model):
         """Add the modal soil body (sharing the links' node) to ``mbs``."""
         kernels.warm_up()          # compiled now, not inside the first run's timed solve
+        self._joint_law = None     # a law is hosted per built system (host_joint_law)
         p = model.params
         n = self.n_modes
         self._lengths = p.lengths
@@ -330,7 +331,7 @@ class SoilCoupling:
         if self.backend != "python":
             return False
         self._joint_law = law
-        self._law_values = law.values
+        self._law_values = law.values        # its state, read by the compiled law
         return True
 
     def _force_uf(self, mbs, t, item, q, q_t):
@@ -339,10 +340,12 @@ class SoilCoupling:
         args = self._force_args            # the kernel's arguments after (q, q_t), per step
         if args is None:                   # before the first step's data are frozen
             self._gen[:] = 0.0
-            if self._joint_law is not None:
-                self._joint_law.add_torques(q, q_t, t, self._gen)
-        else:                              # contact and hosted joint law in one call
-            kernels.contact_and_joint_law(q, q_t, *args, self._law_values, t)
+        else:
+            kernels.contact_evaluate(q, q_t, *args)
+        # (two compiled calls, not one kernel calling the other: numba's cache would not see
+        # a change in the other module's file)
+        if self._joint_law is not None:
+            controller_kernels.implicit_law(self._law_values, q, q_t, t, self._gen)
         return self._gen                          # Exudyn copies it
 
     def _jacobian_uf(self, mbs, t, item, q, q_t, f_ode2, f_ode2_t):
@@ -350,11 +353,11 @@ class SoilCoupling:
         args = self._kernel_args
         if args is None:
             self._jacobian[:] = 0.0
-            if self._joint_law is not None:
-                self._joint_law.add_jacobian(q, q_t, t, f_ode2, f_ode2_t, self._jacobian)
         else:
-            kernels.contact_and_joint_law(q, q_t, *args, f_ode2, f_ode2_t, True,
-                                          *self._kernel_out, self._law_values, t)
+            kernels.contact_evaluate(q, q_t, *args, f_ode2, f_ode2_t, True, *self._kernel_out)
+        if self._joint_law is not None:
+            controller_kernels.implicit_law_jacobian(self._law_values, q, q_t, t, f_ode2,
+                                                     f_ode2_t, self._jacobian)
         return self._jacobian
 
     # ------------------------------------------------------------------ per-step update

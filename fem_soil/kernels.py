@@ -40,8 +40,6 @@ import math
 import numpy as np
 from numba import njit
 
-from controller.kernels import implicit_law
-
 FROZEN_FIELDS = ("anchor_x", "anchor_y",        # m: r at which the elastic soil force is 0
                  "k00", "k01", "k10", "k11",    # N/m: contact stiffness K
                  "f_max",                       # N: soil resistance (0: no soil)
@@ -216,22 +214,6 @@ def contact_evaluate(q, q_t, geometry, frozen, shapes, rock, constants, factor_r
                 for i in range(size):
                     jacobian[i, j] -= g[0, i] * bg0 + g[1, i] * bg1
     return rock_pen
-
-
-@njit(cache=True)
-def contact_and_joint_law(q, q_t, geometry, frozen, shapes, rock, constants, factor_r,
-                          factor_v, want_jacobian, gen, forces, soil_forces, relative,
-                          slipping, jacobian, law, t):
-    """:func:`contact_evaluate`, then the joints' implicit control law ``law``
-    (controller.kernels.implicit_law, layout there; skipped when empty) at time t (s) added
-    to the same generalized forces and Jacobian: the coupling's force and Jacobian user
-    functions in one compiled call when the coupling hosts that law."""
-    pen = contact_evaluate(q, q_t, geometry, frozen, shapes, rock, constants, factor_r,
-                           factor_v, want_jacobian, gen, forces, soil_forces, relative,
-                           slipping, jacobian)
-    if law.shape[0] > 0:
-        implicit_law(law, q, q_t, t, gen, jacobian, factor_r, factor_v, want_jacobian)
-    return pen
 
 
 @njit(cache=True)
@@ -458,9 +440,6 @@ def warm_up() -> None:
     contact_evaluate(q, q, geometry, frozen, shapes, np.zeros(4), np.zeros(5), 0.0, 0.0, True,
                      np.zeros(4), z32.copy(), z32.copy(), z32.copy(), z3.copy(),
                      np.zeros((4, 4)))
-    contact_and_joint_law(q, q, geometry, frozen, shapes, np.zeros(4), np.zeros(5), 0.0, 0.0,
-                          True, np.zeros(4), z32.copy(), z32.copy(), z32.copy(), z3.copy(),
-                          np.zeros((4, 4)), np.zeros(0), 0.0)
     axis = np.array([0.0, 1.0])
     cells, residual_cells = np.zeros((1, 4, 2)), np.zeros((1, 4, 16))
     soil_pre_step(q, q, True, True, geometry, np.zeros(6), np.zeros(5), axis, axis, 1, cells,

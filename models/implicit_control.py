@@ -22,7 +22,8 @@ ASMPIDF, and the PID with k1 = k2 = G = 0) evaluated continuously instead of hel
 holds converge to the same continuous-time law as h -> 0 (tests/test_optimised_paths.py).
 The computed-torque baseline needs M(q) and h(q, dq) and keeps the zero-order hold.
 
-Where it runs: the arithmetic is controller.kernels.implicit_law (numba).  With a soil, the soil
+Where it runs: the arithmetic is controller.kernels.implicit_law and implicit_law_jacobian
+(numba).  With a soil, the soil
 coupling's force user function, which already sees the joints, adds it (``host_joint_law``):
 one Python call a Newton iteration for contact and control together.  Otherwise (free air,
 or the symbolic contact backend) :meth:`ImplicitJointControl.build` adds an ObjectGenericODE2
@@ -64,11 +65,11 @@ class ImplicitJointControl:
     def add_torques(self, q, q_t, t, gen) -> None:
         """Add the torques (N m) at time t (s), joint rotations q (rad) and rates q_t (rad/s;
         the first three entries are the joints') to gen[0:3]."""
-        ck.implicit_law(self.values, q, q_t, t, gen, self._jacobian, 0.0, 0.0, False)
+        ck.implicit_law(self.values, q, q_t, t, gen)
 
     def add_jacobian(self, q, q_t, t, factor_r, factor_v, jacobian) -> None:
         """Add -(factor_r du/dq + factor_v du/dq_t) to jacobian[j, j] (j = 0, 1, 2)."""
-        ck.implicit_law(self.values, q, q_t, t, self._gen, jacobian, factor_r, factor_v, True)
+        ck.implicit_law_jacobian(self.values, q, q_t, t, factor_r, factor_v, jacobian)
 
     def torques(self, t, q, q_t) -> np.ndarray:
         """The torques (N m, (3,)) at t (s), rotations q (rad) and rates q_t (rad/s)."""
@@ -90,15 +91,14 @@ class ImplicitJointControl:
     def _force_uf(self, mbs, t, item, q, q_t):
         gen = self._gen
         gen[:] = 0.0
-        ck.implicit_law(self.values, np.asarray(q), np.asarray(q_t), t, gen, self._jacobian,
-                        0.0, 0.0, False)
+        ck.implicit_law(self.values, np.asarray(q), np.asarray(q_t), t, gen)
         return gen                                 # Exudyn copies it
 
     def _jacobian_uf(self, mbs, t, item, q, q_t, f_ode2, f_ode2_t):
         jac = self._jacobian
         jac[:] = 0.0
-        ck.implicit_law(self.values, np.asarray(q), np.asarray(q_t), t, self._gen, jac,
-                        f_ode2, f_ode2_t, True)
+        ck.implicit_law_jacobian(self.values, np.asarray(q), np.asarray(q_t), t, f_ode2,
+                                 f_ode2_t, jac)
         return jac
 
     # ---- state -----------------------------------------------------------------------------

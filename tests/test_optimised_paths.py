@@ -143,6 +143,21 @@ def test_compiled_evaluation_equals_reference(shared_cache, monkeypatch, number,
             assert fast[1]["slipping"] == ref[1]["slipping"]
             assert fast[1]["rock_pen"] == pytest.approx(ref[1]["rock_pen"], rel=1e-12, abs=0)
             checked["rock"] += ref[1]["rock_pen"] > 0
+            # the user functions Exudyn calls: the contact plus the hosted joint law (the
+            # implicit hold's), on the joints only; the same sums, to round-off
+            law = self._joint_law
+            assert law is not None
+            t_eval = t + 0.5e-3
+            gen = np.array(self._force_uf(None, t_eval, 0, x.tolist(), xt.tolist()))
+            want = fast[0].copy()
+            want[:3] += law.torques(t_eval, x[:3], xt[:3])
+            assert np.abs(gen - want).max() <= 1e-10 * max(1.0, np.abs(want).max())
+            jac = np.array(self._jacobian_uf(None, t_eval, 0, x.tolist(), xt.tolist(), 0.7, 0.3))
+            want = -(0.7 * fast[2] + 0.3 * fast[3])
+            law_part = np.zeros((3, 3))
+            law.add_jacobian(x[:3], xt[:3], t_eval, 0.7, 0.3, law_part)
+            want[:3, :3] += law_part
+            assert np.abs(jac - want).max() <= 1e-10 * max(1.0, np.abs(want).max())
         checked["n"] += 1
 
     monkeypatch.setattr(SoilCoupling, "pre_step", pre_step)
@@ -251,6 +266,36 @@ def test_compiled_controller_sample_equals_advance_and_torque(adaptation, limit)
         assert kp_max.max() > 1.5
     with pytest.raises(ValueError, match="h = "):
         compiled.sample(t, q0, np.zeros(3), ref, -1.0)
+
+
+def test_copied_controller_goes_on_like_the_original():
+    # The ASMPIDF's state is one array with named views into it; a deep copy or a pickle
+    # must carry the views along (made anew) so that the copy's compiled samples, its
+    # implicit law and its signals all see one state.  Same samples, same arithmetic: equal.
+    import copy
+    import pickle
+
+    from controller import kernels as ck
+    from controller.asmpidf import ASMPIDF
+    original = ASMPIDF(torque_limit=2000.0)
+    q0 = np.array([0.5, 2.0, 2.5])
+    original.reset(0.0, q0, np.zeros(3))
+    rng = np.random.default_rng(5)
+    samples = [(0.008 * (i + 1), q0 + rng.normal(size=3) * 0.02, rng.normal(size=3) * 0.3)
+               for i in range(60)]
+    ref = (q0 + 0.01, np.zeros(3), np.zeros(3))
+    for t, q, dq in samples[:20]:
+        original.sample(t, q, dq, ref, 0.008 if t > 0.008 else None)
+    copies = [copy.deepcopy(original), pickle.loads(pickle.dumps(original))]
+    for c in [original, *copies]:
+        for t, q, dq in samples[20:]:
+            c.sample(t, q, dq, ref, 0.008)
+    for c in copies:
+        assert np.array_equal(c._x, original._x)
+        law, signals = c.implicit_law(), c.signals()
+        assert np.array_equal(law["int_e"], original._x[ck.INT:ck.INT + 3])
+        assert np.array_equal(signals["kp"], original.signals()["kp"])
+        assert not np.array_equal(signals["kp"], c.k0[0])       # the gains had moved
 
 
 @pytest.mark.parametrize("name, limit", [("asmpidf", None), ("asmpidf", 3000.0),
