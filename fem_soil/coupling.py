@@ -51,7 +51,6 @@ import exudyn as exu
 import exudyn.itemInterface as eii
 import numpy as np
 
-from controller import kernels as controller_kernels
 from fem_soil import contact, kernels
 
 REACTION_MODELS = ("combined", "fee", "elastic")
@@ -331,7 +330,6 @@ class SoilCoupling:
         if self.backend != "python":
             return False
         self._joint_law = law
-        self._law_values = law.values        # its state, read by the compiled law
         return True
 
     def _force_uf(self, mbs, t, item, q, q_t):
@@ -345,7 +343,7 @@ class SoilCoupling:
         # (two compiled calls, not one kernel calling the other: numba's cache would not see
         # a change in the other module's file)
         if self._joint_law is not None:
-            controller_kernels.implicit_law(self._law_values, q, q_t, t, self._gen)
+            self._joint_law.add_torques(q, q_t, t, self._gen)
         return self._gen                          # Exudyn copies it
 
     def _jacobian_uf(self, mbs, t, item, q, q_t, f_ode2, f_ode2_t):
@@ -356,8 +354,7 @@ class SoilCoupling:
         else:
             kernels.contact_evaluate(q, q_t, *args, f_ode2, f_ode2_t, True, *self._kernel_out)
         if self._joint_law is not None:
-            controller_kernels.implicit_law_jacobian(self._law_values, q, q_t, t, f_ode2,
-                                                     f_ode2_t, self._jacobian)
+            self._joint_law.add_jacobian(q, q_t, t, f_ode2, f_ode2_t, self._jacobian)
         return self._jacobian
 
     # ------------------------------------------------------------------ per-step update

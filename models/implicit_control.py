@@ -89,17 +89,14 @@ class ImplicitJointControl:
             visualization=eii.VObjectGenericODE2(show=False)))
 
     def _force_uf(self, mbs, t, item, q, q_t):
-        gen = self._gen
-        gen[:] = 0.0
-        ck.implicit_law(self.values, np.asarray(q), np.asarray(q_t), t, gen)
-        return gen                                 # Exudyn copies it
+        self._gen[:] = 0.0
+        self.add_torques(np.asarray(q), np.asarray(q_t), t, self._gen)
+        return self._gen                           # Exudyn copies it
 
     def _jacobian_uf(self, mbs, t, item, q, q_t, f_ode2, f_ode2_t):
-        jac = self._jacobian
-        jac[:] = 0.0
-        ck.implicit_law_jacobian(self.values, np.asarray(q), np.asarray(q_t), t, f_ode2,
-                                 f_ode2_t, jac)
-        return jac
+        self._jacobian[:] = 0.0
+        self.add_jacobian(np.asarray(q), np.asarray(q_t), t, f_ode2, f_ode2_t, self._jacobian)
+        return self._jacobian
 
     # ---- state -----------------------------------------------------------------------------
     def set_state(self, t_n: float, law: dict, ref) -> None:

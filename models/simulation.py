@@ -346,7 +346,7 @@ class Simulation:
         start_of_step = exu.ConfigurationType.StartOfStep
         links = []          # the joint node's global coordinate indices, after Assemble
 
-        def state_at(t_n):
+        def state_at():
             # one read of the system's coordinates and rates a step, shared with the soil
             # (~1 us; node outputs for the links plus the soil's own read cost ~2.5)
             x, x_t = data.GetODE2Coordinates(current), data.GetODE2Coordinates_t(current)
@@ -365,7 +365,7 @@ class Simulation:
             t_n = data.GetTime(start_of_step)         # time of the accepted start-of-step state
             if t_n <= state["t_last"] + 1e-12:        # a retried step: nothing advances again
                 return True
-            q, dq = state_at(t_n)
+            q, dq = state_at()
             q_list = q.tolist()          # floats: the checks cost ~1 us, numpy's ~10 us
             # a NaN or infinity anywhere makes the sum one (a finite state of ~1e308 too,
             # which would be a failed run anyway)
@@ -434,7 +434,7 @@ class Simulation:
             message = f"t = {state['t_last'] + h:.4f} s: the solver did not converge"
         if ok:
             t_n = data.GetTime(current)               # the end: the last accepted state
-            q, dq = state_at(t_n)
+            q, dq = state_at()
             force = self.soil.tip_force() if self.soil is not None else np.zeros(2)
             ref = state["ref"].evaluate(t_n)
             log.record(t_n, q, dq, ref, state["tau"], force, state["ref"].segment_at(t_n),
