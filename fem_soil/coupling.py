@@ -109,7 +109,10 @@ class SoilCoupling:
         self.width = width
         self.reaction = reaction
         self.rock = rock
-        self.cutting_force = cutting_force        # (edge, velocity, phi, depth, dt) -> N
+        # (edge, velocity, q, depth, dt) -> N: the edge's position relative to the soil (m,
+        # (2,)), its filtered velocity (m/s, 2 floats), q with the joint rotations first (rad),
+        # the depth of cut (m) and the time since the last call (s); reads, keeps none of them
+        self.cutting_force = cutting_force
         self.bearing_pressure = bearing_pressure  # depth -> Pa
         self.settings = settings if settings is not None else ContactSettings()
         self.capacity = capacity
@@ -119,8 +122,11 @@ class SoilCoupling:
         self.displaced_volume = 0.0
         self._failure = None
         self._frozen = None
-        self._last = None
-        self._v_filtered = np.zeros(2)
+        self._tip = np.zeros(2)          # last accepted step: resultant on the bucket (N),
+        self._heel = 0.0                 # the outer surface's force (N), rock penetration (m)
+        self._rock_pen = 0.0
+        self._accepted_f_max = 0.0
+        self._v_filtered = (0.0, 0.0)    # m/s, the edge's low-pass filtered velocity
         self._t_last = None
         self._ltg = None                 # global indices of (phi, eta), after Assemble
         self._kernel_args = None         # contact kernel inputs after (q, q_t), per step
@@ -161,6 +167,10 @@ class SoilCoupling:
         self._gen = np.zeros(3 + n)
         self._jacobian = np.zeros((3 + n, 3 + n))
         self._forces, self._soil_forces, self._relative = (np.zeros((3, 2)) for _ in range(3))
+        self._forces_flat = self._forces.reshape(6)          # a view, for one tolist a step
+        self._plastic = self.reaction != "elastic"
+        self._direction_time = self.settings.direction_time
+        self._heel_strip = self.width * self.settings.heel_breadth     # m^2 a unit depth
         self._slipping = np.zeros(3)
         self._kernel_out = (self._gen, self._forces, self._soil_forces, self._relative,
                             self._slipping, self._jacobian)
@@ -364,8 +374,9 @@ class SoilCoupling:
         indexed by the two nodes' coordinate maps."""
         data = self._mbs.systemData
         if self._ltg is None:
-            self._ltg = np.array([*data.GetNodeLTGODE2(self._node_links),
-                                  *data.GetNodeLTGODE2(self.modal_node)], dtype=np.int64)
+            from models.simulation import coordinate_index
+            self._ltg = coordinate_index([*data.GetNodeLTGODE2(self._node_links),
+                                          *data.GetNodeLTGODE2(self.modal_node)])
         if coordinates is None:
             current = exu.ConfigurationType.Current
             coordinates = data.GetODE2Coordinates(current), data.GetODE2Coordinates_t(current)
@@ -381,8 +392,7 @@ class SoilCoupling:
         accept = self._frozen is not None
         old, new = self._buffers[self._flip], self._buffers[1 - self._flip]
         self._flip = 1 - self._flip
-        rock_pen = kernels.soil_pre_step(q, q_t, accept, *self._static_args, *old["accept_in"],
-                                         *self._kernel_out, *new["freeze_out"])
+        rock_pen = kernels.soil_pre_step(q, q_t, accept, *old["pre_step_args"])
         dt = 0.0 if self._t_last is None else t - self._t_last
         self._t_last = t
         if accept:
@@ -401,10 +411,12 @@ class SoilCoupling:
         """Bookkeeping of the step just accepted: the forces for the log (the resultant on the
         bucket and the outer surface's, as floats), the resistance that bounded them, the
         rock check and the volumes the cut removed."""
-        (f0x, f0y), (f1x, f1y), (f2x, f2y) = self._forces.tolist()
-        self._last = dict(tip=(f0x + f1x + f2x, f0y + f1y + f2y),
-                          heel=math.hypot(f1x + f2x, f1y + f2y), rock_pen=float(rock_pen))
-        self._accepted_f_max = sum(old["f_max"].tolist())
+        f0x, f0y, f1x, f1y, f2x, f2y = self._forces_flat.tolist()
+        self._tip = np.array((f0x + f1x + f2x, f0y + f1y + f2y))
+        self._heel = math.hypot(f1x + f2x, f1y + f2y)
+        self._rock_pen = rock_pen
+        a, b, c = old["f_max"].tolist()
+        self._accepted_f_max = a + b + c
         if rock_pen > self.settings.max_rock_penetration:
             self._failure = (f"bucket tip penetrated the rock by {1e3 * rock_pen:.1f} mm "
                              f"(bound {1e3 * self.settings.max_rock_penetration:.0f} mm)")
@@ -419,24 +431,22 @@ class SoilCoupling:
         """The new step's soil resistances f_max (N) at the three points: the FEE at the edge,
         the bearing capacity under the outer surface; and the edge's filtered direction."""
         vx, vy = fz["edge_velocity"].tolist()
-        a = min(1.0, dt / self.settings.direction_time)
-        vf = self._v_filtered
-        fx, fy = vf.tolist()
-        vf[0], vf[1] = fx + a * (vx - fx), fy + a * (vy - fy)
+        a = min(1.0, dt / self._direction_time)
+        fx, fy = self._v_filtered
+        self._v_filtered = vf = (fx + a * (vx - fx), fy + a * (vy - fy))
         r0 = r1 = r2 = 0.0
-        if self.reaction != "elastic":
+        if self._plastic:
             d0, d1, d2 = fz["depth"].tolist()
             if d0 > 0.0 and self.cutting_force is not None:
-                # vf: the filter's own array, which the callback reads and does not keep
-                r0 = self.cutting_force(fz["relative"][0], vf, q[:3], d0, dt)
+                r0 = self.cutting_force(fz["edge_relative"], vf, q, d0, dt)
             bearing = self.bearing_pressure
             if bearing is not None:
-                breadth = self.width * self.settings.heel_breadth
+                breadth = self._heel_strip
                 r1 = bearing(d1) * breadth if d1 > 0.0 else 0.0
                 r2 = bearing(d2) * breadth if d2 > 0.0 else 0.0
-        f_max = fz["f_max"]
+        f_max, frozen = fz["f_max"], fz["array"]
         f_max[0], f_max[1], f_max[2] = r0, r1, r2
-        fz["array"][:, _F_MAX] = f_max
+        frozen[0, _F_MAX], frozen[1, _F_MAX], frozen[2, _F_MAX] = r0, r1, r2
 
     def _make_buffers(self):
         """The two sets of per-step arrays that pre_step alternates between (the step being
@@ -450,8 +460,9 @@ class SoilCoupling:
                              s.cut_lookahead, float(surface.initial_height))
         self._buffers = []
         for _ in range(2):
+            relative = np.zeros((3, 2))
             fz = dict(shapes=np.zeros((6, n)), array=np.zeros((3, kernels.FROZEN_COLUMNS)),
-                      relative=np.zeros((3, 2)), deltas=np.zeros((3, 2)),
+                      relative=relative, edge_relative=relative[0], deltas=np.zeros((3, 2)),
                       displacement=np.zeros((3, 2)), edge_velocity=np.zeros(2),
                       compliance=np.zeros((3, 2, 2)), heights=np.zeros((3, 3)),
                       depth=np.zeros(3), f_max=np.zeros(3), areas=np.zeros(3))
@@ -464,6 +475,12 @@ class SoilCoupling:
                                  self._constants)
             fz["force_args"] = (*fz["kernel_args"], 0.0, 0.0, False, *self._kernel_out)
             self._buffers.append(fz)
+        for old, new in ((0, 1), (1, 0)):
+            # soil_pre_step's arguments after (q, q_t, accept) when accepting ``old``'s step
+            # and freezing into ``new`` (one tuple, not four unpacked, a step)
+            self._buffers[old]["pre_step_args"] = (
+                *self._static_args, *self._buffers[old]["accept_in"], *self._kernel_out,
+                *self._buffers[new]["freeze_out"])
         self._flip = 0
 
     def depth_of_cut(self, point) -> float:
@@ -483,26 +500,27 @@ class SoilCoupling:
         """The soil resistance (N) that bounded the soil's force on the bucket in the step just
         accepted (FEE at the edge plus bearing under the outer surface): tip_force() without a
         rock cannot exceed it."""
-        return float(getattr(self, "_accepted_f_max", 0.0))
+        return self._accepted_f_max
 
     def tip_force(self) -> np.ndarray:
-        """Resultant force (N) of soil and rock on the bucket (edge, outer surface, rock) at the
-        last accepted state: the paper's bucket-soil reaction force."""
-        if self._last is None:
-            return np.zeros(2)
-        return np.array(self._last["tip"])
+        """Resultant force (N, (2,)) of soil and rock on the bucket (edge, outer surface, rock)
+        at the last accepted state: the paper's bucket-soil reaction force.  A new array each
+        accepted step (read it, do not modify it)."""
+        return self._tip
 
     def extra_series(self) -> dict:
         """The per-step series the Simulation logs (the frozen step's depth of cut and edge
         resistance, the last accepted step's forces and rock penetration, volumes)."""
         fz = self._frozen
-        last = self._last
-        return dict(depth_of_cut=fz["depth"].item(0) if fz else 0.0,
-                    cutting_resistance=fz["f_max"].item(0) if fz else 0.0,
-                    heel_force=last["heel"] if last else 0.0,              # outer surface
-                    rock_penetration=last["rock_pen"] if last else 0.0,
-                    soil_displacement_y=fz["displacement"].item(0, 1) if fz else 0.0,
-                    collected_volume=float(self.collected_volume))
+        if fz is None:
+            return dict(depth_of_cut=0.0, cutting_resistance=0.0, heel_force=0.0,
+                        rock_penetration=0.0, soil_displacement_y=0.0,
+                        collected_volume=float(self.collected_volume))
+        return dict(depth_of_cut=fz["depth"].item(0), cutting_resistance=fz["f_max"].item(0),
+                    heel_force=self._heel,                                 # outer surface
+                    rock_penetration=self._rock_pen,
+                    soil_displacement_y=fz["displacement"].item(0, 1),
+                    collected_volume=self.collected_volume)
 
     def failure(self):
         return self._failure

@@ -160,60 +160,46 @@ class Result:
 
 
 class _Log:
-    """Preallocated arrays filled once per accepted step (no allocation in the hot path).
+    """The accepted steps' samples, appended as plain floats (one tuple a step, ~1 us; numpy
+    row stores cost ~2 us, issue 7) and turned into arrays once by :meth:`arrays`.
 
-    Sized for the planned steps; a run with retried, shortened steps accepts more than that,
-    and the arrays then double (the first versions dropped those samples: the end of a clay
-    run with retried steps was missing from its series and summary)."""
+    A list grows with the run: a run with retried, shortened steps accepts more steps than
+    planned (the first, preallocated versions dropped those samples: the end of a clay run
+    with retried steps was missing from its series and summary)."""
 
-    _SERIES = ("t", "q", "q_ref", "dq", "dq_ref", "torque", "tip", "tip_velocity",
-               "tip_force", "segment")
-
-    def __init__(self, n: int, extra_names=(), params=None):
+    def __init__(self, extra_names=(), params=None):
         self.params = params
-        self.n = 0
-        self.t = np.zeros(n)
-        self.q, self.q_ref, self.dq, self.dq_ref, self.torque = (np.zeros((n, 3)) for _ in range(5))
-        self.tip, self.tip_velocity, self.tip_force = (np.zeros((n, 2)) for _ in range(3))
-        self.segment = np.empty(n, dtype=object)
-        self.extra = {k: np.zeros(n) for k in extra_names}
+        self.extra_names = tuple(extra_names)
+        self._rows = []         # (t, q, dq, q_ref, dq_ref, torque, tip_force): 18 floats
+        self._segments = []
+        self._extras = []       # the extra_series dicts (fresh each step), or None
 
-    def _grow(self):
-        def doubled(a):
-            out = np.zeros((2 * max(len(a), 1),) + a.shape[1:], dtype=a.dtype)
-            out[:len(a)] = a
-            return out
-        for name in self._SERIES:
-            setattr(self, name, doubled(getattr(self, name)))
-        self.extra = {k: doubled(v) for k, v in self.extra.items()}
+    @property
+    def n(self) -> int:
+        return len(self._rows)
 
     def record(self, t, q, dq, ref, tau, force, segment, extra=None):
-        i = self.n
-        if i >= len(self.t):
-            self._grow()
-        self.t[i] = t
-        self.q[i], self.dq[i] = q, dq
-        self.q_ref[i], self.dq_ref[i] = ref[0], ref[1]
-        self.torque[i] = tau
-        self.tip_force[i] = force
-        self.segment[i] = segment
-        if extra:
-            for k, v in extra.items():
-                self.extra[k][i] = v
-        self.n += 1
+        """One sample: t (s), q (rad), dq (rad/s), ref = (q_r, dq_r, ...), tau (N m), force
+        (N), the segment's name and the extra series' values at t (a dict the caller does
+        not reuse)."""
+        self._rows.append((t, *q.tolist(), *dq.tolist(), *ref[0].tolist(), *ref[1].tolist(),
+                           *tau.tolist(), *force.tolist()))
+        self._segments.append(segment)
+        self._extras.append(extra)
 
     def arrays(self):
-        n = self.n
+        rows = np.array(self._rows, dtype=float).reshape(-1, 18)
+        t, q, dq, q_ref, dq_ref, torque, tip_force = np.split(rows, [1, 4, 7, 10, 13, 16],
+                                                              axis=1)
         # the tip's motion follows from q and dq: computed for all samples at once here
         # rather than per step in record (issue 7 profile: ~30 us a step)
-        self.tip[:n], self.tip_velocity[:n] = tip_motion(self.q[:n], self.dq[:n], self.params)
-        return dict(t=self.t[:n].copy(), q=self.q[:n].copy(), q_ref=self.q_ref[:n].copy(),
-                    dq=self.dq[:n].copy(), dq_ref=self.dq_ref[:n].copy(),
-                    torque=self.torque[:n].copy(), tip=self.tip[:n].copy(),
-                    tip_velocity=self.tip_velocity[:n].copy(),
-                    tip_force=self.tip_force[:n].copy(),
-                    segment=np.array([str(s) for s in self.segment[:n]]),
-                    extra={k: v[:n].copy() for k, v in self.extra.items()})
+        tip, tip_velocity = tip_motion(q, dq, self.params)
+        extra = {k: np.array([e[k] if e else 0.0 for e in self._extras], dtype=float)
+                 for k in self.extra_names}
+        return dict(t=t[:, 0].copy(), q=q.copy(), q_ref=q_ref.copy(), dq=dq.copy(),
+                    dq_ref=dq_ref.copy(), torque=torque.copy(), tip=np.asarray(tip),
+                    tip_velocity=np.asarray(tip_velocity), tip_force=tip_force.copy(),
+                    segment=np.array([str(s) for s in self._segments]), extra=extra)
 
 
 class Simulation:
@@ -307,7 +293,7 @@ class Simulation:
                                                   lambda law: False)(implicit)):
             implicit.build(mbs, handles.node)
         extra_names = tuple(self.soil.extra_series()) if self.soil is not None else ()
-        log = _Log(n_steps + 2, extra_names, self.model.params)
+        log = _Log(extra_names, self.model.params)
         self.controller.reset(0.0, q0, np.asarray(dq0, dtype=float))
         state = dict(t_last=-1.0, failure=None, tau=np.zeros(3),
                      ref=self.reference)
@@ -323,37 +309,41 @@ class Simulation:
         # While the solver recovers from a retried step its steps vary; a block is started
         # only once a step follows the previous one by h again (until then evaluate(), ~20 us,
         # instead of a block that would not be used, ~45 us).
-        ahead = dict(ref=None, t=np.empty(0), table=None, next=0, expect=None)
+        ahead = dict(ref=None, t=[], table=None, next=0, expect=None)
+        on_grid = 1e-9 * h
 
         def reference_at(ref_obj, t_n):
             j = ahead["next"]
-            if ref_obj is not ahead["ref"] or j >= len(ahead["t"]) \
-                    or abs(ahead["t"][j] - t_n) > 1e-9 * h:
-                steady = ahead["expect"] is not None and abs(ahead["expect"] - t_n) <= 1e-9 * h
-                if ref_obj is ahead["ref"] and j < len(ahead["t"]) and not steady \
-                        or not hasattr(ref_obj, "evaluate_many"):
-                    ahead["expect"] = t_n + h
-                    return ref_obj.evaluate(t_n)
-                ahead.update(ref=ref_obj, t=t_n + np.arange(REFERENCE_AHEAD) * h, next=0,
-                             expect=None)
-                ahead["table"] = ref_obj.evaluate_many(ahead["t"])
-                j = 0
-            ahead["next"] = j + 1
-            table = ahead["table"]
-            return table[0][j], table[1][j], table[2][j]
+            times = ahead["t"]                  # floats: the block's times
+            if ref_obj is ahead["ref"] and j < len(times) and abs(times[j] - t_n) <= on_grid:
+                ahead["next"] = j + 1
+                q_r, dq_r, ddq_r = ahead["table"]
+                return q_r[j], dq_r[j], ddq_r[j]
+            steady = ahead["expect"] is not None and abs(ahead["expect"] - t_n) <= on_grid
+            if ref_obj is ahead["ref"] and j < len(times) and not steady \
+                    or not hasattr(ref_obj, "evaluate_many"):
+                ahead["expect"] = t_n + h
+                return ref_obj.evaluate(t_n)
+            block = t_n + np.arange(REFERENCE_AHEAD) * h
+            ahead.update(ref=ref_obj, t=block.tolist(), next=1, expect=None,
+                         table=ref_obj.evaluate_many(block))
+            q_r, dq_r, ddq_r = ahead["table"]
+            return q_r[0], dq_r[0], ddq_r[0]
 
         data, current = mbs.systemData, exu.ConfigurationType.Current
         start_of_step = exu.ConfigurationType.StartOfStep
-        links = []          # the joint node's global coordinate indices, after Assemble
+        links = []          # the joint node's coordinate_index, after Assemble
 
         def state_at():
             # one read of the system's coordinates and rates a step, shared with the soil
             # (~1 us; node outputs for the links plus the soil's own read cost ~2.5)
             x, x_t = data.GetODE2Coordinates(current), data.GetODE2Coordinates_t(current)
             if not links:
-                links.extend(data.GetNodeLTGODE2(node))
+                links.append(coordinate_index(data.GetNodeLTGODE2(node)))
             state["coordinates"] = (x, x_t)
-            return x[links] + offsets, x_t[links]
+            index = links[0]
+            # x and x_t are fresh arrays that Exudyn allocates each call: views stay valid
+            return x[index] + offsets, x_t[index]
 
         sample = getattr(self.controller, "sample", None) or _sample_generic(self.controller)
 
@@ -445,6 +435,16 @@ class Simulation:
                         wall_time_s=wall, extra=extra, **arrays)
         result.summary = summarize(result, self)
         return result
+
+
+def coordinate_index(indices):
+    """Index into the system's coordinate vector for a node's global coordinate ``indices``:
+    a slice when they are consecutive (a view, ~0.15 us; fancy indexing copies, ~0.6 us a
+    read, issue 7), else the index array."""
+    idx = np.asarray(indices, dtype=np.int64)
+    if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
+        return slice(int(idx[0]), int(idx[0]) + idx.size)
+    return idx
 
 
 def _sample_generic(controller: Controller):

@@ -113,7 +113,7 @@ def test_fee_clay_hand_calculation():
 def test_smooth_vertical_wall_is_rankine(phi_deg):
     # alpha = 90 deg, delta = 0, c = 0: N_gamma(beta) = tan(beta + phi) / (2 tan beta), minimum
     # K_p / 2 at beta = 45 deg - phi / 2 (Rankine passive, K_p = tan^2(45 deg + phi / 2)).
-    # 1e-3: the grid search resolves beta to < 1e-6 rad; the error in N_gamma is ~1e-12.
+    # 1e-3: the search resolves beta to ~1e-8 rad; the error in N_gamma is ~1e-12.
     phi = math.radians(phi_deg)
     kp = math.tan(math.pi / 4 + phi / 2) ** 2
     beta = critical_failure_angle(math.pi / 2, phi, 0.0)

@@ -224,7 +224,7 @@ def test_log_keeps_every_accepted_step_beyond_its_planned_size():
     # Retried, shortened steps make a run accept more steps than planned: the log grows
     # instead of dropping them; every sample comes back once, in order, with its extras.
     from models.simulation import _Log
-    log = _Log(4, extra_names=("depth",), params=ExcavatorParameters())
+    log = _Log(extra_names=("depth",), params=ExcavatorParameters())
     n = 11
     for i in range(n):
         q = np.array([0.5, 2.0, 2.5]) + 1e-3 * i
