@@ -24,7 +24,8 @@ Layouts (flat float64 arrays, built by ASMPIDF; joint j = 0, 1, 2 = boom, arm, b
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from models.compiled import kernel
 
 # state x
 T, E, DE, INT, K, S, U_PID, U_F, U_RAW = 0, 1, 4, 7, 10, 19, 22, 25, 28
@@ -35,12 +36,12 @@ K1, K2, B, ETA, FUZZY_GAIN, S_RANGE, K0, LEAKAGE, K_MIN, K_MAX, LIMIT, HAS_LIMIT
 PARAM_SIZE = 58
 
 
-@njit(cache=True)
+@kernel
 def _sign(v):
     return (v > 0.0) - (v < 0.0)
 
 
-@njit(cache=True)
+@kernel
 def _store(x, p):
     """The signals at the stored sample: s (Eq. 10), u_pid (Eq. 14), u_f (Eq. 27), u_raw."""
     for j in range(3):
@@ -54,7 +55,7 @@ def _store(x, p):
         x[U_RAW + j] = u_pid + u_f
 
 
-@njit(cache=True)
+@kernel
 def _advance(x, p, q, dq, q_r, dq_r, t, h):
     """ASMPIDF.advance: explicit-Euler gains (Eq. 24-26, leakage, box), trapezoidal integral,
     both frozen for a joint in windup; then the new sample is stored."""
@@ -81,7 +82,7 @@ def _advance(x, p, q, dq, q_r, dq_r, t, h):
     _store(x, p)
 
 
-@njit(cache=True)
+@kernel
 def _torque(x, p, q, dq, q_r, dq_r, t, tau):
     """ASMPIDF.torque: u = u_pid + u_f at time t with the gains of the stored sample and the
     integral's trapezoidal increment up to t; saturated (Eq. 13, 14, 27)."""
@@ -98,7 +99,7 @@ def _torque(x, p, q, dq, q_r, dq_r, t, tau):
         tau[j] = u
 
 
-@njit(cache=True)
+@kernel
 def asmpidf_sample(x, p, q, dq, q_r, dq_r, t, h, advance, tau):
     """One accepted sample: ``advance`` to (t, q, dq) after h s (when ``advance``), then the
     torque at t into ``tau`` (3,), N m.  x is updated in place."""
@@ -118,7 +119,7 @@ _QR, _DQR, _DDQR, _EN, _INTN, _KP, _KI, _KD, _K1, _K2, _G, _SR, _LIM, _OFF = (
     LAW[name] for name in LAW_QUANTITIES)
 
 
-@njit(cache=True)
+@kernel
 def _implicit_joint(v, j, q, q_t, tau):
     """Joint j's torque u (N m) and its derivatives du/dq, du/dq_t of the implicit law at
     tau = t - t_n (s); see :func:`implicit_law`."""
@@ -147,7 +148,7 @@ def _implicit_joint(v, j, q, q_t, tau):
     return u, du_dq, du_dqt
 
 
-@njit(cache=True)
+@kernel
 def implicit_law(v, q, q_t, t, gen):
     """The joint controllers' torques u (N m) at time t (s) for joint rotations q (rad; the
     Table 6 angle is q + offset) and rates q_t (rad/s), *added* to gen[0:3].  The law of
@@ -160,7 +161,7 @@ def implicit_law(v, q, q_t, t, gen):
         gen[j] += u
 
 
-@njit(cache=True)
+@kernel
 def implicit_law_jacobian(v, q, q_t, t, factor_r, factor_v, jacobian):
     """-(factor_r du/dq + factor_v du/dq_t) of :func:`implicit_law` *added* to jacobian's
     diagonal [j, j] (the sign of Exudyn's Jacobian of a force)."""
@@ -170,7 +171,7 @@ def implicit_law_jacobian(v, q, q_t, t, factor_r, factor_v, jacobian):
         jacobian[j, j] -= factor_r * du_dq + factor_v * du_dqt
 
 
-@njit(cache=True)
+@kernel
 def set_implicit_state(v, t_n, q_r, dq_r, ddq_r, e_n, int_n, kp, ki, kd):
     """Freeze the law's per-step state at t_n (s) into v (the constants are set once)."""
     v[0] = t_n

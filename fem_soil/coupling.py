@@ -89,13 +89,31 @@ class ContactSettings:
     bucket_mass: float = 9.08            # kg, Table 1 (the mass on the contact spring)
 
 
+@dataclass(frozen=True)
+class EdgeCutting:
+    """What sets the soil's resistances: the FEE at the edge and the bearing capacity under
+    the outer surface (``resistance``, a fem_soil.cutting.EdgeResistance for the soil and the
+    bucket edge), the bucket floor's unit direction in the bucket link frame (the blade, from
+    the tip toward the heel), and the simulated time (s) of cutting after which the FEE is
+    evaluated again (held in between; studies/run.py, FEE_INTERVAL)."""
+    resistance: object
+    floor_local: tuple
+    fee_interval: float
+
+
 class SoilCoupling:
-    """The soil side of a Simulation: reduced FE body, cut surface, rock, reaction model."""
+    """The soil side of a Simulation: reduced FE body, cut surface, rock, reaction model.
+
+    ``compiled_step`` (default True): the whole per-step update (acceptance, freezing,
+    resistances, bookkeeping) is one compiled call (fem_soil.kernels.soil_step); False runs
+    the same update with the resistances and the bookkeeping in Python
+    (:meth:`_resist_reference`, :meth:`_accepted_reference`), the reference it is tested
+    against (tests/test_optimised_paths.py)."""
 
     def __init__(self, reduced, surface, material, width: float, reaction: str = "combined",
-                 rock=None, cutting_force=None, bearing_pressure=None,
+                 rock=None, edge_cutting: EdgeCutting | None = None,
                  settings: ContactSettings | None = None, capacity: float = math.inf,
-                 backend: str = "python"):
+                 backend: str = "python", compiled_step: bool = True):
         if reaction not in REACTION_MODELS:
             raise ValueError(f"soil_model: {reaction!r} unknown (allowed: "
                              f"{', '.join(REACTION_MODELS)})")
@@ -109,11 +127,8 @@ class SoilCoupling:
         self.width = width
         self.reaction = reaction
         self.rock = rock
-        # (edge, velocity, q, depth, dt) -> N: the edge's position relative to the soil (m,
-        # (2,)), its filtered velocity (m/s, 2 floats), q with the joint rotations first (rad),
-        # the depth of cut (m) and the time since the last call (s); reads, keeps none of them
-        self.cutting_force = cutting_force
-        self.bearing_pressure = bearing_pressure  # depth -> Pa
+        self.edge_cutting = edge_cutting
+        self.compiled_step = bool(compiled_step)
         self.settings = settings if settings is not None else ContactSettings()
         self.capacity = capacity
         self.n_modes = len(reduced.omega)
@@ -126,7 +141,10 @@ class SoilCoupling:
         self._heel = 0.0                 # the outer surface's force (N), rock penetration (m)
         self._rock_pen = 0.0
         self._accepted_f_max = 0.0
-        self._v_filtered = (0.0, 0.0)    # m/s, the edge's low-pass filtered velocity
+        # the resistances' state (FEE held, filtered edge velocity; kernels.SINCE...) and the
+        # accepted step's bookkeeping with the volumes (kernels.TIP_X...), shared by both paths
+        self._resist_state = np.array([math.inf, 0.0, 0.0, 0.0])
+        self._book = np.zeros(kernels.ACCEPTED)
         self._t_last = None
         self._ltg = None                 # global indices of (phi, eta), after Assemble
         self._kernel_args = None         # contact kernel inputs after (q, q_t), per step
@@ -169,8 +187,7 @@ class SoilCoupling:
         self._forces, self._soil_forces, self._relative = (np.zeros((3, 2)) for _ in range(3))
         self._forces_flat = self._forces.reshape(6)          # a view, for one tolist a step
         self._plastic = self.reaction != "elastic"
-        self._direction_time = self.settings.direction_time
-        self._heel_strip = self.width * self.settings.heel_breadth     # m^2 a unit depth
+        self._resist_constants = self._resistance_constants()
         self._slipping = np.zeros(3)
         self._kernel_out = (self._gen, self._forces, self._soil_forces, self._relative,
                             self._slipping, self._jacobian)
@@ -335,8 +352,9 @@ class SoilCoupling:
     def host_joint_law(self, law) -> bool:
         """Evaluate the joints' implicit control law (models/implicit_control.py) in this
         coupling's force and Jacobian user functions, which see the joints already: one
-        Python call a Newton iteration for contact and control.  False (not hosted) for the
-        symbolic backend, whose object has no Python user functions."""
+        compiled call a Newton iteration for contact and control (kernels.contact_with_law on
+        the law's state ``law.values``).  False (not hosted) for the symbolic backend, whose
+        object has no Python user functions."""
         if self.backend != "python":
             return False
         self._joint_law = law
@@ -346,25 +364,30 @@ class SoilCoupling:
         # Exudyn passes lists: as arrays, the kernel reads them without numba's list reflection
         q, q_t = np.asarray(q), np.asarray(q_t)
         args = self._force_args            # the kernel's arguments after (q, q_t), per step
+        law = self._joint_law
         if args is None:                   # before the first step's data are frozen
             self._gen[:] = 0.0
-        else:
+            if law is not None:
+                law.add_torques(q, q_t, t, self._gen)
+        elif law is None:
             kernels.contact_evaluate(q, q_t, *args)
-        # (two compiled calls, not one kernel calling the other: numba's cache would not see
-        # a change in the other module's file)
-        if self._joint_law is not None:
-            self._joint_law.add_torques(q, q_t, t, self._gen)
+        else:
+            kernels.contact_with_law(q, q_t, t, law.values, *args)
         return self._gen                          # Exudyn copies it
 
     def _jacobian_uf(self, mbs, t, item, q, q_t, f_ode2, f_ode2_t):
         q, q_t = np.asarray(q), np.asarray(q_t)
         args = self._kernel_args
+        law = self._joint_law
         if args is None:
             self._jacobian[:] = 0.0
-        else:
+            if law is not None:
+                law.add_jacobian(q, q_t, t, f_ode2, f_ode2_t, self._jacobian)
+        elif law is None:
             kernels.contact_evaluate(q, q_t, *args, f_ode2, f_ode2_t, True, *self._kernel_out)
-        if self._joint_law is not None:
-            self._joint_law.add_jacobian(q, q_t, t, f_ode2, f_ode2_t, self._jacobian)
+        else:
+            kernels.contact_with_law(q, q_t, t, law.values, *args, f_ode2, f_ode2_t, True,
+                                     *self._kernel_out)
         return self._jacobian
 
     # ------------------------------------------------------------------ per-step update
@@ -384,69 +407,114 @@ class SoilCoupling:
 
     def pre_step(self, t, q_joint, dq_joint, coordinates=None):
         """Accept the last step (elastic states, failed soil) and freeze data for the next:
-        one compiled call (fem_soil.kernels.soil_pre_step) that writes the next step's data
-        into the other of two buffers, then the resistances f_max (the FEE and bearing
-        callbacks) and the bookkeeping.  ``coordinates``: the system's ODE2 coordinates and
-        rates at t (read here when None)."""
+        one compiled call (fem_soil.kernels.soil_step) that writes the next step's data into
+        the other of two buffers, with the resistances f_max (FEE and bearing) and the
+        accepted step's bookkeeping; then the histories.  ``coordinates``: the system's ODE2
+        coordinates and rates at t (read here when None)."""
         q, q_t = self._state(coordinates)
         accept = self._frozen is not None
         old, new = self._buffers[self._flip], self._buffers[1 - self._flip]
         self._flip = 1 - self._flip
-        rock_pen = kernels.soil_pre_step(q, q_t, accept, *old["pre_step_args"])
         dt = 0.0 if self._t_last is None else t - self._t_last
         self._t_last = t
+        if self.compiled_step:
+            rock_pen = kernels.soil_step(q, q_t, accept, dt, *old["step_args"])
+        else:
+            rock_pen = kernels.soil_pre_step(q, q_t, accept, *old["pre_step_args"])
+            if accept:
+                self._accepted_reference(rock_pen, old, new["areas"])
+            self._resist_reference(new, q, dt)
         if accept:
-            self._accepted(rock_pen, old, new["areas"])
-        self.modal_history.append((t, q[3:]))          # q is a fresh array each step
+            self._read_accepted()
+        self.modal_history.append((t, q[3:]))          # q's base is a fresh array each step
         if not self.surface_history or t - self.surface_history[-1][0] >= SURFACE_EVERY - 1e-9:
             self.surface_history.append((t, self.surface.h.copy()))
-        self._resist(new, q, dt)
         self._frozen = new
         self._kernel_args, self._force_args = new["kernel_args"], new["force_args"]
         if self._compiled is not None:
             for k, point in enumerate(self._compiled):
                 point.set_frozen(new["array"][k], new["shapes"][2 * k:2 * k + 2])
 
-    def _accepted(self, rock_pen, old, areas):
-        """Bookkeeping of the step just accepted: the forces for the log (the resultant on the
-        bucket and the outer surface's, as floats), the resistance that bounded them, the
-        rock check and the volumes the cut removed."""
-        f0x, f0y, f1x, f1y, f2x, f2y = self._forces_flat.tolist()
-        self._tip = np.array((f0x + f1x + f2x, f0y + f1y + f2y))
-        self._heel = math.hypot(f1x + f2x, f1y + f2y)
+    def _read_accepted(self):
+        """The accepted step's outputs from the bookkeeping (kernels.TIP_X...) as floats, and
+        the rock check."""
+        tx, ty, self._heel, rock_pen, self._accepted_f_max, self.removed_volume, \
+            self.collected_volume, self.displaced_volume = self._book.tolist()
+        self._tip = np.array((tx, ty))
         self._rock_pen = rock_pen
-        a, b, c = old["f_max"].tolist()
-        self._accepted_f_max = a + b + c
         if rock_pen > self.settings.max_rock_penetration:
             self._failure = (f"bucket tip penetrated the rock by {1e3 * rock_pen:.1f} mm "
                              f"(bound {1e3 * self.settings.max_rock_penetration:.0f} mm)")
+
+    def _accepted_reference(self, rock_pen, old, areas):
+        """kernels.accept_bookkeeping written plainly (the reference path): the resultant
+        force on the bucket and the outer surface's, the resistance that bounded them, the
+        rock penetration and the volumes the cut removed, into the bookkeeping."""
+        (f0x, f0y), (f1x, f1y), (f2x, f2y) = self._forces.tolist()
+        book = self._book
+        book[kernels.TIP_X], book[kernels.TIP_Y] = f0x + f1x + f2x, f0y + f1y + f2y
+        book[kernels.HEEL] = math.hypot(f1x + f2x, f1y + f2y)
+        book[kernels.ROCK_PEN] = rock_pen
+        a, b, c = old["f_max"].tolist()
+        book[kernels.F_MAX_SUM] = a + b + c
         a0, a1, a2 = areas.tolist()
         if a0 or a1 or a2:
             width = self.surface.width
-            self.removed_volume += width * a0           # the edge's cut goes into the bucket
-            self.collected_volume = min(self.capacity, self.collected_volume + width * a0)
-            self.displaced_volume += width * (a1 + a2)  # pushed aside by the back
+            book[kernels.REMOVED] += width * a0             # the edge's cut goes into the bucket
+            book[kernels.COLLECTED] = min(self.capacity, book[kernels.COLLECTED] + width * a0)
+            book[kernels.DISPLACED] += width * (a1 + a2)    # pushed aside by the back
 
-    def _resist(self, fz, q, dt):
-        """The new step's soil resistances f_max (N) at the three points: the FEE at the edge,
-        the bearing capacity under the outer surface; and the edge's filtered direction."""
+    def _resist_reference(self, fz, q, dt):
+        """kernels.resist_points written plainly (the reference path): the new step's soil
+        resistances f_max (N) at the three points, the FEE at the edge (re-evaluated after
+        every ``fee_interval`` s of cutting, held in between), the bearing capacity under the
+        outer surface; and the edge's filtered direction."""
+        state, settings = self._resist_state, self.settings
         vx, vy = fz["edge_velocity"].tolist()
-        a = min(1.0, dt / self._direction_time)
-        fx, fy = self._v_filtered
-        self._v_filtered = vf = (fx + a * (vx - fx), fy + a * (vy - fy))
+        a = min(1.0, dt / settings.direction_time)
+        fx, fy = state[kernels.FILTERED_VX], state[kernels.FILTERED_VY]
+        vx, vy = fx + a * (vx - fx), fy + a * (vy - fy)
+        state[kernels.FILTERED_VX], state[kernels.FILTERED_VY] = vx, vy
         r0 = r1 = r2 = 0.0
-        if self._plastic:
+        cut = self.edge_cutting
+        if self._plastic and cut is not None:
             d0, d1, d2 = fz["depth"].tolist()
-            if d0 > 0.0 and self.cutting_force is not None:
-                r0 = self.cutting_force(fz["edge_relative"], vf, q, d0, dt)
-            bearing = self.bearing_pressure
-            if bearing is not None:
-                breadth = self._heel_strip
-                r1 = bearing(d1) * breadth if d1 > 0.0 else 0.0
-                r2 = bearing(d2) * breadth if d2 > 0.0 else 0.0
+            if d0 > 0.0:
+                state[kernels.SINCE] += dt
+                if state[kernels.SINCE] < cut.fee_interval - 1e-9:
+                    r0 = float(state[kernels.HELD])
+                else:
+                    state[kernels.SINCE] = 0.0
+                    beta3 = float(q[0] + q[1] + q[2])
+                    c3, s3 = math.cos(beta3), math.sin(beta3)
+                    lx, ly = cut.floor_local
+                    bx, by = c3 * lx - s3 * ly, s3 * lx + c3 * ly     # the blade
+                    speed = math.hypot(vx, vy)
+                    ux, uy = (vx / speed, vy / speed) if speed > 1e-6 else (-bx, -by)
+                    gx, gy = cut.resistance.cutting_force(ux, uy, bx, by, d0)
+                    r0 = state[kernels.HELD] = math.hypot(gx, gy)
+            strip = self.width * settings.heel_breadth
+            pressure = cut.resistance.bearing_pressure
+            r1 = pressure(d1, settings.heel_breadth) * strip if d1 > 0.0 else 0.0
+            r2 = pressure(d2, settings.heel_breadth) * strip if d2 > 0.0 else 0.0
         f_max, frozen = fz["f_max"], fz["array"]
         f_max[0], f_max[1], f_max[2] = r0, r1, r2
         frozen[0, _F_MAX], frozen[1, _F_MAX], frozen[2, _F_MAX] = r0, r1, r2
+
+    def _resistance_constants(self) -> np.ndarray:
+        """kernels.resist_points' constants (RESIST_FIELDS, then the FEE's)."""
+        s, cut = self.settings, self.edge_cutting
+        c = np.zeros(kernels.RESIST_CONSTANTS)
+        values = dict(direction_time=s.direction_time, heel_breadth=s.heel_breadth,
+                      heel_strip=self.width * s.heel_breadth,
+                      plastic=1.0 if self._plastic else 0.0)
+        if cut is not None:
+            values.update(floor_x=cut.floor_local[0], floor_y=cut.floor_local[1],
+                          fee_interval=cut.fee_interval, has_fee=1.0, has_bearing=1.0)
+            c[kernels.RESIST_FEE:] = cut.resistance.constants()
+        for name, value in values.items():
+            c[kernels.RESIST[name]] = value
+        return c
 
     def _make_buffers(self):
         """The two sets of per-step arrays that pre_step alternates between (the step being
@@ -481,6 +549,11 @@ class SoilCoupling:
             self._buffers[old]["pre_step_args"] = (
                 *self._static_args, *self._buffers[old]["accept_in"], *self._kernel_out,
                 *self._buffers[new]["freeze_out"])
+            self._buffers[old]["step_args"] = (
+                *self._static_args, *self._buffers[old]["accept_in"],
+                *self._kernel_out, *self._buffers[new]["freeze_out"],
+                self._buffers[new]["f_max"], self._resist_constants, self._resist_state,
+                float(self.surface.width), float(self.capacity), self._book)
         self._flip = 0
 
     def depth_of_cut(self, point) -> float:

@@ -55,8 +55,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from models.compiled import kernel
 from models.parameters import SoilMaterial
 
 __all__ = [
@@ -140,7 +140,7 @@ def fee_factors(rake_angle, beta, phi, delta):
     return n_gamma, n_c, n_a, n_q
 
 
-@njit(cache=True)
+@kernel
 def _fee_factors_scalar(a, b, ph, de):
     """:func:`fee_factors` for floats (math instead of numpy: the coupling's FEE path)."""
     cot_a, cot_b, cot_bp = 1.0 / math.tan(a), 1.0 / math.tan(b), 1.0 / math.tan(b + ph)
@@ -166,8 +166,9 @@ def critical_failure_angle(rake_angle: float, phi: float, delta: float, gamma_d2
 
     ``method="grid"`` (default, compiled, ~2 us a call): a grid in s = sqrt(beta / beta_max)
     (dense near beta = 0, where the cohesion term is steep), then a golden-section search
-    between the best point's neighbours to 1e-9 in s (beta within ~1e-8 rad).  ``method="scipy"``: scipy.optimize.minimize_scalar
-    (bounded, xatol 1e-10) on the same function.
+    between the best point's neighbours to 1e-9 in s (beta within ~1e-8 rad).
+    ``method="scipy"``: scipy.optimize.minimize_scalar (bounded, xatol 1e-10) on the same
+    function.
 
     Raises ValueError naming ``rake_angle`` if alpha is outside (0, pi) or if
     alpha + phi + delta >= pi (no admissible wedge: the blade locks the soil).
@@ -190,7 +191,7 @@ def critical_failure_angle(rake_angle: float, phi: float, delta: float, gamma_d2
                                      float(ca_d), float(q_d), bmax, _BETA_GRID, _BETA_TOL))
 
 
-@njit(cache=True)
+@kernel
 def _passive_at(beta, alpha, phi, delta, wg, wc, wa, wq):
     """P / w = sum of the weights times (N_gamma, N_c, N_a, N_q) at one beta (N/m)."""
     cot_a = 1.0 / math.tan(alpha)
@@ -202,7 +203,7 @@ def _passive_at(beta, alpha, phi, delta, wg, wc, wa, wq):
             + wq * wedge) / d
 
 
-@njit(cache=True)
+@kernel
 def _critical_beta_grid(alpha, phi, delta, wg, wc, wa, wq, bmax, n_grid, tol):
     """The search of :func:`critical_failure_angle` (compiled: the coupling evaluates the FEE
     every 10 ms of cutting).  ``n_grid`` points in s = sqrt(beta / beta_max), the first
@@ -275,7 +276,7 @@ def _fee(width: float, depth: float, alpha: float, gamma: float, c: float, ca: f
     return CuttingForce(p, h, v, c_a, beta, n_g, n_c, n_a, n_q, alpha, depth, width, d_b, q_eff)
 
 
-@njit(cache=True)
+@kernel
 def _fee_kernel(width, depth, alpha, gamma, c, ca, q, phi, delta, blade_length):
     """:func:`_fee` compiled (the coupling's FEE every 10 ms of cutting); blade_length <= 0
     means none (the blade reaches the surface).  Returns (P, H, V, C_a, beta, N_gamma, N_c,
@@ -344,7 +345,7 @@ def fee_force(width: float, depth: float, rake_angle: float, soil: SoilMaterial,
 # Edge (penetration) resistance
 
 
-@njit(cache=True)
+@kernel
 def bearing_capacity_factors(phi: float) -> tuple[float, float, float]:
     """Strip-footing bearing capacity factors (N_c, N_q, N_gamma) for friction angle phi (rad).
 
@@ -375,7 +376,7 @@ def edge_bearing_pressure(depth: float, soil: SoilMaterial, edge_thickness: floa
                                 soil.friction_angle, float(edge_thickness))
 
 
-@njit(cache=True)
+@kernel
 def _edge_bearing_kernel(depth, cohesion, gamma, phi, edge_thickness):
     """:func:`edge_bearing_pressure` on the soil's constants (compiled), Pa."""
     if depth <= 0.0:
@@ -388,7 +389,7 @@ def _edge_bearing_kernel(depth, cohesion, gamma, phi, edge_thickness):
 # Resistance on the bucket edge in the x-y plane
 
 
-@njit(cache=True)
+@kernel
 def _smoothstep(t: float) -> float:
     t = min(max(t, 0.0), 1.0)
     return t * t * (3.0 - 2.0 * t)
@@ -484,7 +485,7 @@ def cutting_force_vector(edge_velocity_dir, blade_direction, depth: float, width
     return np.array([fx * scale, fy * scale])
 
 
-@njit(cache=True)
+@kernel
 def _cutting_force_kernel(ux, uy, bx, by, depth, width, gamma, cohesion, adhesion, q, phi,
                           delta, blade_length, edge_thickness, interior_side, blend_angle):
     """The model of :func:`cutting_force_vector` (compiled) for the unit travel (ux, uy), the
@@ -563,6 +564,17 @@ class EdgeResistance:
         """:func:`edge_bearing_pressure` (Pa) at ``depth`` (m) of a strip of ``breadth`` (m)."""
         gamma, c, _, _, phi, _ = self._soil
         return _edge_bearing_kernel(depth, c, gamma, phi, breadth)
+
+    def constants(self) -> np.ndarray:
+        """The model's constants in the order of :func:`_cutting_force_kernel`'s arguments
+        after the depth (SI; for the soil coupling's compiled per-step update, which calls
+        that kernel and :func:`_edge_bearing_kernel` itself, fem_soil.kernels.resist_points):
+        width, gamma, cohesion, adhesion, surcharge, friction angle, soil-tool friction
+        angle, blade length, edge thickness, interior side, blend angle."""
+        gamma, c, ca, q, phi, delta = self._soil
+        blade_length, edge_thickness, side, blend = self._edge
+        return np.array([self.width, gamma, c, ca, q, phi, delta, blade_length, edge_thickness,
+                         float(side), blend])
 
 
 _WARM = []     # [True] once warm_up has run in this process

@@ -3,20 +3,26 @@
 Exudyn calls the coupling's force and Jacobian user functions 3-4 times a step, and calling a
 Python user function costs Exudyn itself well under 1 us (benchmarks/bench_performance.py,
 ``userfn``, third table): the time went into the Python arithmetic (~110 us a step at h = 4 ms
-for the contact law alone).  The same arithmetic compiled with numba (LLVM, ``cache=True``:
-compiled once per machine, kept in ``__pycache__``) costs about a microsecond a call.
+for the contact law alone).  The same arithmetic compiled with numba (LLVM; compiled once per
+machine and source, cached by models.compiled) costs about a microsecond a call.
 
 - :func:`contact_evaluate`: fem_soil.contact's laws (:func:`cutting_edge_law`,
   :func:`unilateral_law`) at the three bucket points, generalized forces and Jacobian;
+  :func:`contact_with_law` the same with the joints' implicit control law (controller.kernels)
+  in one call, for the user functions;
 - :func:`freeze_step`: the per-step frozen data (kinematics, patch shapes and compliances,
   stiffness, anchors, depth of cut);
 - :func:`accept_points`, :func:`cut_profile`: the step's acceptance (elastic deformations,
-  the cut of the surface).
+  the cut of the surface); :func:`accept_bookkeeping` its forces and volumes;
+- :func:`resist_points`: the new step's resistances (the FEE of fem_soil.cutting, held over
+  its interval, and the bearing capacity) and the edge's filtered direction;
+- :func:`soil_pre_step`, :func:`soil_step`: all of a step's update in one call.
 
-Each has a plain numpy counterpart that tests/test_optimised_paths.py checks it against
-(SoilCoupling._evaluate_reference, ReducedSoil.shape_and_residual, CutSurface's analytic
-tests).  The Python side (fem_soil.coupling) keeps the soil resistances (FEE and bearing
-callbacks) and the bookkeeping.
+Each has a plain counterpart that tests/test_optimised_paths.py checks it against
+(SoilCoupling._evaluate_reference, _resist_reference and _accepted_reference,
+ReducedSoil.shape_and_residual, CutSurface's analytic tests).  Kernels call kernels of other
+files (fem_soil.cutting, controller.kernels): models.compiled keys their cache by all of
+those files, so none runs stale code after an edit.
 
 Data layout (all float64, filled by fem_soil.coupling once per step):
 
@@ -38,7 +44,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from controller import kernels as control
+from fem_soil import cutting
+from models.compiled import kernel
 
 FROZEN_FIELDS = ("anchor_x", "anchor_y",        # m: r at which the elastic soil force is 0
                  "k00", "k01", "k10", "k11",    # N/m: contact stiffness K
@@ -49,9 +58,10 @@ FROZEN_FIELDS = ("anchor_x", "anchor_y",        # m: r at which the elastic soil
                  "k_rock", "c_rock")            # N/m, N s/m: rock penalty (edge only)
 FROZEN_COLUMNS = len(FROZEN_FIELDS)
 COLUMN = {name: i for i, name in enumerate(FROZEN_FIELDS)}
+_FROZEN_F_MAX = COLUMN["f_max"]
 
 
-@njit(cache=True)
+@kernel
 def cutting_edge_law(dx, dy, k00, k01, k10, k11, f_max, vx, vy, damping):
     """fem_soil.contact.cutting_edge for the trial deformation (dx, dy) = delta_n + dr (m).
 
@@ -75,7 +85,7 @@ def cutting_edge_law(dx, dy, k00, k01, k10, k11, f_max, vx, vy, damping):
             -damping * p00, -damping * p01, -damping * p01, -damping * p11, True)
 
 
-@njit(cache=True)
+@kernel
 def unilateral_law(penetration, nx, ny, vx, vy, stiffness, damping, friction, v_reg):
     """fem_soil.contact.unilateral with normal (nx, ny) and velocity (vx, vy).
 
@@ -100,7 +110,7 @@ def unilateral_law(penetration, nx, ny, vx, vy, stiffness, damping, friction, v_
             -damping * ay * nx - dsat * ty * tx, -damping * ay * ny - dsat * ty * ty)
 
 
-@njit(cache=True)
+@kernel
 def contact_points(phi0, phi1, phi2, geometry, out):
     """Positions and joint Jacobians of the three bucket points for relative joint rotations
     phi (rad): out (3, 8) = x, y, dx/dphi_1..3, dy/dphi_1..3 (m, m/rad)."""
@@ -126,7 +136,7 @@ def contact_points(phi0, phi1, phi2, geometry, out):
         out[k, 7] = d3y
 
 
-@njit(cache=True)
+@kernel
 def contact_evaluate(q, q_t, geometry, frozen, shapes, rock, constants, factor_r, factor_v,
                      want_jacobian, gen, forces, soil_forces, relative, slipping, jacobian):
     """The coupling's contact at state (q, q_t) = (phi, eta), (dphi, deta).
@@ -216,7 +226,25 @@ def contact_evaluate(q, q_t, geometry, frozen, shapes, rock, constants, factor_r
     return rock_pen
 
 
-@njit(cache=True)
+@kernel
+def contact_with_law(q, q_t, t, law, geometry, frozen, shapes, rock, constants, factor_r,
+                     factor_v, want_jacobian, gen, forces, soil_forces, relative, slipping,
+                     jacobian):
+    """:func:`contact_evaluate` and the joints' implicit control law hosted with it
+    (controller.kernels.implicit_law, its Jacobian with ``want_jacobian``; state ``law``,
+    models/implicit_control.py) at time t (s): one call for the coupling's force and
+    Jacobian user functions (SoilCoupling.host_joint_law).  Returns the rock penetration."""
+    rock_pen = contact_evaluate(q, q_t, geometry, frozen, shapes, rock, constants, factor_r,
+                                factor_v, want_jacobian, gen, forces, soil_forces, relative,
+                                slipping, jacobian)
+    if want_jacobian:
+        control.implicit_law_jacobian(law, q, q_t, t, factor_r, factor_v, jacobian)
+    else:
+        control.implicit_law(law, q, q_t, t, gen)
+    return rock_pen
+
+
+@kernel
 def _axis_cell(axis, x):
     """Cell index i0 and local coordinate s in [0, 1] of x on a sorted axis, clamped to its
     ends (fem_soil.reduction._axis_hat_many for one x)."""
@@ -229,7 +257,7 @@ def _axis_cell(axis, x):
     return i0, min(max(s, 0.0), 1.0)
 
 
-@njit(cache=True)
+@kernel
 def patch_interpolation(xs_axis, ys_axis, n_cells_x, phi_cells, residual_cells, px, py,
                         shapes, residuals):
     """ReducedSoil.shapes_and_residuals into preallocated arrays: for points (px, py) (m) the
@@ -260,7 +288,7 @@ def patch_interpolation(xs_axis, ys_axis, n_cells_x, phi_cells, residual_cells, 
                 residuals[p, c, d] = acc
 
 
-@njit(cache=True)
+@kernel
 def freeze_points(kin, shapes, residuals, q_t, eta, eta_t, deltas, soft, rigid_plastic,
                   damping_ratio, bucket_mass, frozen, relative, displacement, edge_velocity,
                   compliance):
@@ -320,7 +348,7 @@ def freeze_points(kin, shapes, residuals, q_t, eta, eta_t, deltas, soft, rigid_p
         row[12] = k11
 
 
-@njit(cache=True)
+@kernel
 def surface_heights(x_nodes, h_nodes, ground_y, xs, out):
     """CutSurface.height at the points xs (m): linear between nodes, ground_y outside."""
     n = x_nodes.shape[0]
@@ -334,7 +362,7 @@ def surface_heights(x_nodes, h_nodes, ground_y, xs, out):
         out[p] = h_nodes[i] + s * (h_nodes[i + 1] - h_nodes[i])
 
 
-@njit(cache=True)
+@kernel
 def accept_points(f_max, soil_forces, slipping, relative, relative_n, deltas_n, compliance,
                   x_nodes, h_nodes, dx, areas, deltas):
     """Accept a step at the three points (fem_soil.coupling.SoilCoupling._accept): the elastic
@@ -362,7 +390,7 @@ def accept_points(f_max, soil_forces, slipping, relative, relative_n, deltas_n, 
             deltas[k, 1] = deltas_n[k, 1] + relative[k, 1] - relative_n[k, 1]
 
 
-@njit(cache=True)
+@kernel
 def cut_profile(x, h, dx, x0, y0, x1, y1):
     """:meth:`CutSurface.cut` on the node heights ``h`` (changed in place) of the grid ``x``
     with spacing dx (m), compiled (the coupling cuts ~1.5 times a step).  Returns the removed
@@ -393,7 +421,7 @@ def cut_profile(x, h, dx, x0, y0, x1, y1):
     return dx * (total - 0.5 * (first * (i0 == 0) + last * (i1 == h.size)))
 
 
-@njit(cache=True)
+@kernel
 def freeze_step(q, q_t, geometry, patch_xs, patch_ys, n_cells_x, phi_cells, residual_cells,
                 deltas, soft, rigid_plastic, damping_ratio, bucket_mass, x_nodes, h_nodes,
                 ground_y, lookahead, shapes, frozen, relative, displacement, edge_velocity,
@@ -442,19 +470,28 @@ def warm_up() -> None:
                      np.zeros((4, 4)))
     axis = np.array([0.0, 1.0])
     cells, residual_cells = np.zeros((1, 4, 2)), np.zeros((1, 4, 16))
-    soil_pre_step(q, q, True, True, geometry, np.zeros(6), np.zeros(5), axis, axis, 1, cells,
-                  residual_cells, 1e-8, False, 0.5, 1.0, axis, np.zeros(2), 1.0, 0.0, 0.05,
-                  0.0, frozen, shapes, z32.copy(), z32.copy(), np.zeros((3, 2, 2)), z3.copy(),
-                  np.zeros(4), z32.copy(), z32.copy(), z32.copy(), z3.copy(),
-                  np.zeros((4, 4)), z3.copy(), shapes.copy(), frozen.copy(), z32.copy(),
-                  z32.copy(), z32.copy(), z2.copy(), np.zeros((3, 2, 2)), np.zeros((3, 3)),
-                  z3.copy())
+    step_args = (geometry, np.zeros(6), np.zeros(5), axis, axis, 1, cells, residual_cells,
+                 1e-8, False, 0.5, 1.0, axis, np.zeros(2), 1.0, 0.0, 0.05, 0.0, frozen, shapes,
+                 z32.copy(), z32.copy(), np.zeros((3, 2, 2)), z3.copy(), np.zeros(4),
+                 z32.copy(), z32.copy(), z32.copy(), z3.copy(), np.zeros((4, 4)), z3.copy(),
+                 shapes.copy(), frozen.copy(), z32.copy(), z32.copy(), z32.copy(), z2.copy(),
+                 np.zeros((3, 2, 2)), np.zeros((3, 3)), z3.copy())
+    soil_pre_step(q, q, True, True, *step_args)
+    resist = np.zeros(RESIST_CONSTANTS)
+    resist[RESIST["direction_time"]] = 1.0
+    soil_step(q, q, True, 0.0, True, *step_args, z3.copy(), resist, np.zeros(RESIST_STATE),
+              1.0, math.inf, np.zeros(ACCEPTED))
+    law = np.zeros(control.LAW_SIZE)
+    law[control.LAW["s_range"]:control.LAW["s_range"] + 3] = 1.0
+    contact_with_law(q, q, 0.0, law, geometry, frozen, shapes, np.zeros(6), np.zeros(5), 0.0,
+                     0.0, False, np.zeros(4), z32.copy(), z32.copy(), z32.copy(), z3.copy(),
+                     np.zeros((4, 4)))
     accept_points(z3, z32, z3, z32, z32, z32, np.zeros((3, 2, 2)), axis, np.zeros(2), 1.0,
                   z3.copy(), z32.copy())
     cut_profile(axis, np.zeros(2), 1.0, 0.0, 0.0, 1.0, -1.0)
 
 
-@njit(cache=True)
+@kernel
 def soil_pre_step(q, q_t, accept, plastic, geometry, rock, constants, patch_xs, patch_ys,
                   n_cells_x, phi_cells, residual_cells, soft, rigid_plastic, damping_ratio,
                   bucket_mass, x_nodes, h_nodes, dx, ground_y, lookahead, elastic_surface_y,
@@ -496,4 +533,123 @@ def soil_pre_step(q, q_t, accept, plastic, geometry, rock, constants, patch_xs, 
         frozen[k, 11] = heights[k, 1] if plastic else elastic_surface_y   # surface_y
     if rock[0] > 0.5:
         frozen[0, 13], frozen[0, 14] = rock[4], rock[5]                   # k_rock, c_rock
+    return rock_pen
+
+
+# The soil resistance's per-step update in the compiled path (SoilCoupling, resist_points):
+# constants (RESIST_CONSTANTS,) and state (RESIST_STATE,), float64.
+RESIST_FIELDS = ("floor_x", "floor_y",          # the bucket floor's direction, bucket frame
+                 "fee_interval",                # s between FEE evaluations (held between)
+                 "direction_time",              # s, low-pass time constant of the direction
+                 "heel_breadth",                # m, strip of the outer surface in contact
+                 "heel_strip",                  # m^2, width x heel_breadth
+                 "plastic", "has_fee", "has_bearing")    # flags (1.0 / 0.0)
+RESIST = {name: i for i, name in enumerate(RESIST_FIELDS)}
+RESIST_FEE = len(RESIST_FIELDS)                 # then cutting.EdgeResistance.constants()
+RESIST_CONSTANTS = RESIST_FEE + 11
+# state: s since the FEE's last evaluation (inf before the first), its held value (N), the
+# edge's filtered velocity x, y (m/s)
+SINCE, HELD, FILTERED_VX, FILTERED_VY = 0, 1, 2, 3
+RESIST_STATE = 4
+# the accepted step's bookkeeping (ACCEPTED,): resultant force on the bucket x, y (N), the
+# outer surface's force (N), rock penetration (m), the resistances' sum (N), volumes removed,
+# collected, displaced (m^3; accumulated)
+TIP_X, TIP_Y, HEEL, ROCK_PEN, F_MAX_SUM, REMOVED, COLLECTED, DISPLACED = range(8)
+ACCEPTED = 8
+
+
+@kernel
+def resist_points(q, dt, edge_velocity, depth, constants, state, f_max, frozen):
+    """The new step's soil resistances f_max (N, written also into ``frozen``'s f_max column)
+    at the three points (SoilCoupling._resist_reference, tested equal to it): the edge's
+    filtered velocity advanced by dt (s); the FEE (fem_soil.cutting's compiled model) at the
+    edge for its depth, the blade's direction (q's joint rotations, rad) and the filtered
+    direction of travel, re-evaluated once ``fee_interval`` s of cutting have passed and held
+    in between; the bearing capacity on the outer surface's strips.  ``depth`` (3,) m from
+    :func:`freeze_step`; constants and state as RESIST_FIELDS and SINCE...FILTERED_VY."""
+    a = min(1.0, dt / constants[3])
+    fx, fy = state[FILTERED_VX], state[FILTERED_VY]
+    vx, vy = fx + a * (edge_velocity[0] - fx), fy + a * (edge_velocity[1] - fy)
+    state[FILTERED_VX], state[FILTERED_VY] = vx, vy
+    r0 = r1 = r2 = 0.0
+    c = constants
+    fee = RESIST_FEE
+    if c[6] > 0.5:
+        d0, d1, d2 = depth[0], depth[1], depth[2]
+        if d0 > 0.0 and c[7] > 0.5:
+            state[SINCE] += dt
+            if state[SINCE] < c[2] - 1e-9:
+                r0 = state[HELD]
+            else:
+                state[SINCE] = 0.0
+                beta3 = q[0] + q[1] + q[2]
+                c3, s3 = math.cos(beta3), math.sin(beta3)
+                bx, by = c3 * c[0] - s3 * c[1], s3 * c[0] + c3 * c[1]     # the blade
+                speed = math.hypot(vx, vy)
+                if speed > 1e-6:
+                    ux, uy = vx / speed, vy / speed
+                else:
+                    ux, uy = -bx, -by
+                gx, gy = cutting._cutting_force_kernel(
+                    ux, uy, bx, by, d0, c[fee], c[fee + 1], c[fee + 2], c[fee + 3], c[fee + 4],
+                    c[fee + 5], c[fee + 6], c[fee + 7], c[fee + 8], int(c[fee + 9]),
+                    c[fee + 10])
+                r0 = math.hypot(gx, gy)
+                state[HELD] = r0
+        if c[8] > 0.5:
+            gamma, cohesion, phi = c[fee + 1], c[fee + 2], c[fee + 5]
+            if d1 > 0.0:
+                r1 = cutting._edge_bearing_kernel(d1, cohesion, gamma, phi, c[4]) * c[5]
+            if d2 > 0.0:
+                r2 = cutting._edge_bearing_kernel(d2, cohesion, gamma, phi, c[4]) * c[5]
+    f_max[0], f_max[1], f_max[2] = r0, r1, r2
+    frozen[0, _FROZEN_F_MAX], frozen[1, _FROZEN_F_MAX], frozen[2, _FROZEN_F_MAX] = r0, r1, r2
+
+
+@kernel
+def accept_bookkeeping(forces, f_max, areas, rock_pen, width, capacity, out):
+    """The accepted step's outputs into ``out`` (ACCEPTED,), as
+    SoilCoupling._accepted_reference: the resultant force on the bucket and the outer
+    surface's from the points' ``forces`` (3, 2) N, the rock penetration (m), the sum of the
+    step's resistances ``f_max`` (N), and the volumes (m^3) the cut's ``areas`` (3,) m^2
+    over ``width`` (m) removed (the edge's, collected up to ``capacity``) and displaced."""
+    f0x, f0y, f1x, f1y = forces[0, 0], forces[0, 1], forces[1, 0], forces[1, 1]
+    f2x, f2y = forces[2, 0], forces[2, 1]
+    out[TIP_X] = f0x + f1x + f2x
+    out[TIP_Y] = f0y + f1y + f2y
+    out[HEEL] = math.hypot(f1x + f2x, f1y + f2y)
+    out[ROCK_PEN] = rock_pen
+    out[F_MAX_SUM] = f_max[0] + f_max[1] + f_max[2]
+    a0, a1, a2 = areas[0], areas[1], areas[2]
+    if a0 != 0.0 or a1 != 0.0 or a2 != 0.0:
+        out[REMOVED] += width * a0
+        out[COLLECTED] = min(capacity, out[COLLECTED] + width * a0)
+        out[DISPLACED] += width * (a1 + a2)
+
+
+@kernel
+def soil_step(q, q_t, accept, dt, plastic, geometry, rock, constants, patch_xs, patch_ys,
+              n_cells_x, phi_cells, residual_cells, soft, rigid_plastic, damping_ratio,
+              bucket_mass, x_nodes, h_nodes, dx, ground_y, lookahead, elastic_surface_y,
+              old_frozen, old_shapes, old_relative, old_deltas, old_compliance, f_max,
+              gen, forces, soil_forces, relative, slipping, jacobian, areas,
+              shapes, frozen, new_relative, deltas, displacement, edge_velocity,
+              compliance, heights, depth, new_f_max, resist, resist_state, width, capacity,
+              accepted):
+    """The coupling's whole per-step update in one call (the compiled path of
+    SoilCoupling.pre_step): :func:`soil_pre_step` (same arguments, dt (s) after ``accept``),
+    with ``accept`` then :func:`accept_bookkeeping` into ``accepted``, then
+    :func:`resist_points` into ``new_f_max`` and the new ``frozen`` data (``resist``,
+    ``resist_state``).  Returns the rock penetration at the accepted state (m)."""
+    rock_pen = soil_pre_step(q, q_t, accept, plastic, geometry, rock, constants, patch_xs,
+                             patch_ys, n_cells_x, phi_cells, residual_cells, soft,
+                             rigid_plastic, damping_ratio, bucket_mass, x_nodes, h_nodes, dx,
+                             ground_y, lookahead, elastic_surface_y, old_frozen, old_shapes,
+                             old_relative, old_deltas, old_compliance, f_max, gen, forces,
+                             soil_forces, relative, slipping, jacobian, areas, shapes, frozen,
+                             new_relative, deltas, displacement, edge_velocity, compliance,
+                             heights, depth)
+    if accept:
+        accept_bookkeeping(forces, f_max, areas, rock_pen, width, capacity, accepted)
+    resist_points(q, dt, edge_velocity, depth, resist, resist_state, new_f_max, frozen)
     return rock_pen

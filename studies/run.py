@@ -132,7 +132,7 @@ def build_soil(scenario: Scenario, config: RunConfig, params: ExcavatorParameter
     if config.soil_model == "none":
         return None
     from fem_soil import cache, cutting, mesh, obstacle, surface
-    from fem_soil.coupling import ContactSettings, SoilCoupling
+    from fem_soil.coupling import EdgeCutting, SoilCoupling
 
     material = soil_material(scenario, config)
     spec = soil_block_spec(scenario, config, params)
@@ -168,37 +168,15 @@ def build_soil(scenario: Scenario, config: RunConfig, params: ExcavatorParameter
     # dd ~ 1 mm at d >= 0.2 m).  Simulated time rather than a change threshold keeps the run a
     # smooth function of its inputs (two bodies equal to round-off give the same dig to
     # round-off).
-    last = {"since": math.inf, "value": 0.0}
     # The bucket floor at the edge runs from the tip toward the heel (the teeth lie along the
     # bottom plate), in the bucket link frame heel_local - tip_local.
     floor_local = ExcavatorModel(params).heel_local[:2] - ExcavatorModel(params).tip_local[:2]
     floor_local = floor_local / np.linalg.norm(floor_local)
-
-    floor_x, floor_y = float(floor_local[0]), float(floor_local[1])
-    resistance = cutting.EdgeResistance(material, params.bucket_width, gravity=params.gravity)
-    heel_breadth = ContactSettings().heel_breadth
-
-    def cutting_resistance(edge, velocity, phi, depth, dt):
-        last["since"] += dt
-        if last["since"] < FEE_INTERVAL - 1e-9:
-            return last["value"]
-        last["since"] = 0.0
-        beta3 = float(phi[0] + phi[1] + phi[2])
-        c3, s3 = math.cos(beta3), math.sin(beta3)
-        bx, by = c3 * floor_x - s3 * floor_y, s3 * floor_x + c3 * floor_y    # the blade
-        vx, vy = float(velocity[0]), float(velocity[1])
-        speed = math.hypot(vx, vy)
-        ux, uy = (vx / speed, vy / speed) if speed > 1e-6 else (-bx, -by)
-        fx, fy = resistance.cutting_force(ux, uy, bx, by, float(depth))
-        last["value"] = math.hypot(fx, fy)
-        return last["value"]
-
-    def heel_bearing(depth):
-        return resistance.bearing_pressure(depth, heel_breadth)
-
+    edge_cutting = EdgeCutting(
+        resistance=cutting.EdgeResistance(material, params.bucket_width, gravity=params.gravity),
+        floor_local=(float(floor_local[0]), float(floor_local[1])), fee_interval=FEE_INTERVAL)
     return SoilCoupling(reduced, cut_surface, material, params.bucket_width,
-                        reaction=config.soil_model, rock=rock,
-                        cutting_force=cutting_resistance, bearing_pressure=heel_bearing,
+                        reaction=config.soil_model, rock=rock, edge_cutting=edge_cutting,
                         capacity=params.bucket_capacity, backend=config.contact_backend)
 
 

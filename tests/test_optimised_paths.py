@@ -477,3 +477,54 @@ def test_compiled_accept_equals_plain_rule():
             assert surface.width * areas[k] == pytest.approx(volume, rel=1e-12, abs=1e-15)
         assert np.abs(surface.h - plain.h).max() <= 1e-15
     assert cases == {"unloaded", "slip", "stick"}
+
+
+@pytest.mark.parametrize("number, soil_model", [(1, "combined"), (3, "combined"),
+                                                (5, "combined"), (3, "fee"), (1, "elastic")])
+def test_compiled_soil_step_equals_reference_step(shared_cache, monkeypatch, number,
+                                                  soil_model):
+    # The soil's whole per-step update as one compiled call (kernels.soil_step: acceptance,
+    # freeze, FEE held over its interval, bearing, filtered direction, bookkeeping) against the
+    # same update with the resistances and bookkeeping in plain Python
+    # (SoilCoupling._resist_reference, _accepted_reference), over whole digs at the default
+    # step: sand, clay, the rock scenario (supervised, re-planned), the rigid-plastic model and
+    # the elastic one (whose bucket cannot cut: both runs end at the same joint-limit failure).
+    # The same arithmetic in the same order, compiled once inside one kernel and once as
+    # separate calls: the runs differ by round-off carried along the dig.  Measured on this
+    # mesh: joints 1.4e-12 rad, forces 9.4e-11 and the extra series 3.3e-10 of their scale
+    # (default mesh, whole runs: 1.6e-11 rad, 6.8e-9, 6.5e-9).  1e-8 of each series' scale;
+    # a wrong hold, branch, resistance or sum is O(1).
+    import studies.run as run_module
+    build = run_module.build_soil
+    paths = {}
+
+    def build_with(compiled):
+        def build_soil(*args, **kwargs):
+            soil = build(*args, **kwargs)
+            if soil is not None:
+                soil.compiled_step = compiled
+                paths[compiled] = soil
+            return soil
+        return build_soil
+
+    results = {}
+    for compiled in (True, False):
+        monkeypatch.setattr(run_module, "build_soil", build_with(compiled))
+        cfg = RunConfig(mesh_overrides=COARSE_MESH, soil_model=soil_model,
+                        solver=SolverSettings(end_time=8.0))
+        results[compiled] = run_scenario(paper_scenario(number), cfg)
+    fast, ref = results[True], results[False]
+    assert fast.success == (soil_model != "elastic") and ref.success == fast.success
+    assert fast.message == ref.message and len(fast.t) == len(ref.t)
+    for name in ("t", "q", "dq", "torque", "tip_force"):
+        a, b = getattr(fast, name), getattr(ref, name)
+        assert np.abs(a - b).max() <= 1e-8 * max(1.0, np.abs(b).max()), name
+    for name, b in ref.extra.items():
+        a = fast.extra[name]
+        assert np.abs(a - b).max() <= 1e-8 * max(1e-9, np.abs(b).max()), name
+    if soil_model != "elastic":
+        assert ref.extra["cutting_resistance"].max() > 0.0      # the FEE was in the runs
+        assert ref.extra["collected_volume"][-1] > 0.0
+    for key in ("collected_volume_m3", "removed_volume_m3"):
+        assert fast.summary[key] == pytest.approx(ref.summary[key], rel=1e-8, abs=1e-15)
+    assert np.abs(paths[True].surface.h - paths[False].surface.h).max() <= 1e-10    # m
