@@ -51,6 +51,7 @@ import exudyn as exu
 import exudyn.itemInterface as eii
 import numpy as np
 
+from controller import kernels as control_kernels
 from fem_soil import contact, kernels
 
 REACTION_MODELS = ("combined", "fee", "elastic")
@@ -225,6 +226,7 @@ class SoilCoupling:
             stiffnessMatrix=stiff, dampingMatrix=damp,
             forceUserFunction=self._force_uf, jacobianUserFunction=self._jacobian_uf,
             visualization=eii.VObjectGenericODE2(show=False)))
+        self._warm_user_functions()
         return self.soil_object
 
     # ------------------------------------------------------------------ kinematics (fast)
@@ -361,34 +363,47 @@ class SoilCoupling:
         return True
 
     def _force_uf(self, mbs, t, item, q, q_t):
-        # Exudyn passes lists: as arrays, the kernel reads them without numba's list reflection
-        q, q_t = np.asarray(q), np.asarray(q_t)
+        # Exudyn passes lists of floats.  The kernels take them as tuples: numba unboxes a
+        # tuple of 13 floats in ~0.2 us, two np.asarray calls cost ~0.9 (issue 7); the tuple
+        # length is the system size, compiled for in build (_warm_user_functions).
         args = self._force_args            # the kernel's arguments after (q, q_t), per step
         law = self._joint_law
         if args is None:                   # before the first step's data are frozen
             self._gen[:] = 0.0
             if law is not None:
-                law.add_torques(q, q_t, t, self._gen)
+                law.add_torques(np.asarray(q), np.asarray(q_t), t, self._gen)
         elif law is None:
-            kernels.contact_evaluate(q, q_t, *args)
+            kernels.contact_evaluate(tuple(q), tuple(q_t), *args)
         else:
-            kernels.contact_with_law(q, q_t, t, law.values, *args)
+            kernels.contact_with_law(tuple(q), tuple(q_t), t, law.values, *args)
         return self._gen                          # Exudyn copies it
 
     def _jacobian_uf(self, mbs, t, item, q, q_t, f_ode2, f_ode2_t):
-        q, q_t = np.asarray(q), np.asarray(q_t)
         args = self._kernel_args
         law = self._joint_law
         if args is None:
             self._jacobian[:] = 0.0
             if law is not None:
-                law.add_jacobian(q, q_t, t, f_ode2, f_ode2_t, self._jacobian)
+                law.add_jacobian(np.asarray(q), np.asarray(q_t), t, f_ode2, f_ode2_t,
+                                 self._jacobian)
         elif law is None:
-            kernels.contact_evaluate(q, q_t, *args, f_ode2, f_ode2_t, True, *self._kernel_out)
-        else:
-            kernels.contact_with_law(q, q_t, t, law.values, *args, f_ode2, f_ode2_t, True,
+            kernels.contact_evaluate(tuple(q), tuple(q_t), *args, f_ode2, f_ode2_t, True,
                                      *self._kernel_out)
+        else:
+            kernels.contact_with_law(tuple(q), tuple(q_t), t, law.values, *args, f_ode2,
+                                     f_ode2_t, True, *self._kernel_out)
         return self._jacobian
+
+    def _warm_user_functions(self):
+        """Compile (or load from the cache) the user functions' kernels for this system's
+        size now, not inside the timed solve (their state tuples' length is the size)."""
+        state = (0.0,) * self._size
+        args = self._buffers[0]["kernel_args"]
+        law = np.zeros(control_kernels.LAW_SIZE)
+        law[control_kernels.LAW["s_range"]:control_kernels.LAW["s_range"] + 3] = 1.0
+        kernels.contact_evaluate(state, state, *args, 0.0, 0.0, False, *self._kernel_out)
+        kernels.contact_with_law(state, state, 0.0, law, *args, 0.0, 0.0, False,
+                                 *self._kernel_out)
 
     # ------------------------------------------------------------------ per-step update
     def _state(self, coordinates=None):

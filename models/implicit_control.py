@@ -84,19 +84,25 @@ class ImplicitJointControl:
         own) whose force user function is this law; returns its index.  Used when no soil
         coupling hosts the law (:meth:`fem_soil.coupling.SoilCoupling.host_joint_law`)."""
         zero = np.zeros((3, 3))
+        state = (0.0, 0.0, 0.0)     # the user functions' kernels compiled for 3 coordinates
+        ck.implicit_law(self.values, state, state, 0.0, np.zeros(3))
+        ck.implicit_law_jacobian(self.values, state, state, 0.0, 0.0, 0.0, np.zeros((3, 3)))
         return mbs.AddObject(eii.ObjectGenericODE2(
             nodeNumbers=[node], massMatrix=zero, stiffnessMatrix=zero, dampingMatrix=zero,
             forceUserFunction=self._force_uf, jacobianUserFunction=self._jacobian_uf,
             visualization=eii.VObjectGenericODE2(show=False)))
 
     def _force_uf(self, mbs, t, item, q, q_t):
+        # Exudyn's lists as tuples: numba unboxes them faster than np.asarray converts
+        # (fem_soil.coupling, issue 7); compiled for their length in build
         self._gen[:] = 0.0
-        self.add_torques(np.asarray(q), np.asarray(q_t), t, self._gen)
+        ck.implicit_law(self.values, tuple(q), tuple(q_t), t, self._gen)
         return self._gen                           # Exudyn copies it
 
     def _jacobian_uf(self, mbs, t, item, q, q_t, f_ode2, f_ode2_t):
         self._jacobian[:] = 0.0
-        self.add_jacobian(np.asarray(q), np.asarray(q_t), t, f_ode2, f_ode2_t, self._jacobian)
+        ck.implicit_law_jacobian(self.values, tuple(q), tuple(q_t), t, f_ode2, f_ode2_t,
+                                 self._jacobian)
         return self._jacobian
 
     # ---- state -----------------------------------------------------------------------------
