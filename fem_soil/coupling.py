@@ -186,7 +186,6 @@ class SoilCoupling:
         self._gen = np.zeros(3 + n)
         self._jacobian = np.zeros((3 + n, 3 + n))
         self._forces, self._soil_forces, self._relative = (np.zeros((3, 2)) for _ in range(3))
-        self._forces_flat = self._forces.reshape(6)          # a view, for one tolist a step
         self._plastic = self.reaction != "elastic"
         self._resist_constants = self._resistance_constants()
         self._slipping = np.zeros(3)
@@ -543,9 +542,8 @@ class SoilCoupling:
                              s.cut_lookahead, float(surface.initial_height))
         self._buffers = []
         for _ in range(2):
-            relative = np.zeros((3, 2))
             fz = dict(shapes=np.zeros((6, n)), array=np.zeros((3, kernels.FROZEN_COLUMNS)),
-                      relative=relative, edge_relative=relative[0], deltas=np.zeros((3, 2)),
+                      relative=np.zeros((3, 2)), deltas=np.zeros((3, 2)),
                       displacement=np.zeros((3, 2)), edge_velocity=np.zeros(2),
                       compliance=np.zeros((3, 2, 2)), heights=np.zeros((3, 3)),
                       depth=np.zeros(3), f_max=np.zeros(3), areas=np.zeros(3))

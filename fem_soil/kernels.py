@@ -481,11 +481,8 @@ def warm_up() -> None:
     resist[RESIST["direction_time"]] = 1.0
     soil_step(q, q, True, 0.0, True, *step_args, z3.copy(), resist, np.zeros(RESIST_STATE),
               1.0, math.inf, np.zeros(ACCEPTED))
-    law = np.zeros(control.LAW_SIZE)
-    law[control.LAW["s_range"]:control.LAW["s_range"] + 3] = 1.0
-    contact_with_law(q, q, 0.0, law, geometry, frozen, shapes, np.zeros(6), np.zeros(5), 0.0,
-                     0.0, False, np.zeros(4), z32.copy(), z32.copy(), z32.copy(), z3.copy(),
-                     np.zeros((4, 4)))
+    # (contact_with_law runs on tuples of the system's size: SoilCoupling warms it when built)
+    surface_heights(axis, np.zeros(2), 0.0, z3.copy(), z3.copy())     # depth_of_cut's call
     accept_points(z3, z32, z3, z32, z32, z32, np.zeros((3, 2, 2)), axis, np.zeros(2), 1.0,
                   z3.copy(), z32.copy())
     cut_profile(axis, np.zeros(2), 1.0, 0.0, 0.0, 1.0, -1.0)
@@ -499,8 +496,9 @@ def soil_pre_step(q, q_t, accept, plastic, geometry, rock, constants, patch_xs, 
                   gen, forces, soil_forces, relative, slipping, jacobian, areas,
                   shapes, frozen, new_relative, deltas, displacement, edge_velocity,
                   compliance, heights, depth):
-    """The coupling's whole per-step update at the accepted state (q, q_t), in one call
-    (fem_soil.coupling.SoilCoupling.pre_step): with ``accept``, the contact at that state on
+    """The coupling's per-step update at the accepted state (q, q_t) but for the resistances
+    and the bookkeeping, in one call (the whole update :func:`soil_step` calls it; alone it
+    is SoilCoupling's reference path, compiled_step=False): with ``accept``, the contact at that state on
     the old frozen data (:func:`contact_evaluate`: forces, relative positions and slip flags
     into the contact buffers) and, for the ``plastic`` models, its acceptance
     (:func:`accept_points` with the old step's resistances ``f_max``: new deformations and the
@@ -547,6 +545,9 @@ RESIST_FIELDS = ("floor_x", "floor_y",          # the bucket floor's direction, 
 RESIST = {name: i for i, name in enumerate(RESIST_FIELDS)}
 RESIST_FEE = len(RESIST_FIELDS)                 # then cutting.EdgeResistance.constants()
 RESIST_CONSTANTS = RESIST_FEE + 11
+# their indices as module integers (numba freezes globals into the compiled code)
+(_R_FLOOR_X, _R_FLOOR_Y, _R_FEE_INTERVAL, _R_DIRECTION_TIME, _R_HEEL_BREADTH, _R_HEEL_STRIP,
+ _R_PLASTIC, _R_HAS_FEE, _R_HAS_BEARING) = (RESIST[name] for name in RESIST_FIELDS)
 # state: s since the FEE's last evaluation (inf before the first), its held value (N), the
 # edge's filtered velocity x, y (m/s)
 SINCE, HELD, FILTERED_VX, FILTERED_VY = 0, 1, 2, 3
@@ -567,24 +568,25 @@ def resist_points(q, dt, edge_velocity, depth, constants, state, f_max, frozen):
     direction of travel, re-evaluated once ``fee_interval`` s of cutting have passed and held
     in between; the bearing capacity on the outer surface's strips.  ``depth`` (3,) m from
     :func:`freeze_step`; constants and state as RESIST_FIELDS and SINCE...FILTERED_VY."""
-    a = min(1.0, dt / constants[3])
+    c = constants
+    a = min(1.0, dt / c[_R_DIRECTION_TIME])
     fx, fy = state[FILTERED_VX], state[FILTERED_VY]
     vx, vy = fx + a * (edge_velocity[0] - fx), fy + a * (edge_velocity[1] - fy)
     state[FILTERED_VX], state[FILTERED_VY] = vx, vy
     r0 = r1 = r2 = 0.0
-    c = constants
     fee = RESIST_FEE
-    if c[6] > 0.5:
+    if c[_R_PLASTIC] > 0.5:
         d0, d1, d2 = depth[0], depth[1], depth[2]
-        if d0 > 0.0 and c[7] > 0.5:
+        if d0 > 0.0 and c[_R_HAS_FEE] > 0.5:
             state[SINCE] += dt
-            if state[SINCE] < c[2] - 1e-9:
+            if state[SINCE] < c[_R_FEE_INTERVAL] - 1e-9:
                 r0 = state[HELD]
             else:
                 state[SINCE] = 0.0
                 beta3 = q[0] + q[1] + q[2]
                 c3, s3 = math.cos(beta3), math.sin(beta3)
-                bx, by = c3 * c[0] - s3 * c[1], s3 * c[0] + c3 * c[1]     # the blade
+                lx, ly = c[_R_FLOOR_X], c[_R_FLOOR_Y]
+                bx, by = c3 * lx - s3 * ly, s3 * lx + c3 * ly                 # the blade
                 speed = math.hypot(vx, vy)
                 if speed > 1e-6:
                     ux, uy = vx / speed, vy / speed
@@ -596,12 +598,13 @@ def resist_points(q, dt, edge_velocity, depth, constants, state, f_max, frozen):
                     c[fee + 10])
                 r0 = math.hypot(gx, gy)
                 state[HELD] = r0
-        if c[8] > 0.5:
+        if c[_R_HAS_BEARING] > 0.5:
             gamma, cohesion, phi = c[fee + 1], c[fee + 2], c[fee + 5]
+            breadth, strip = c[_R_HEEL_BREADTH], c[_R_HEEL_STRIP]
             if d1 > 0.0:
-                r1 = cutting._edge_bearing_kernel(d1, cohesion, gamma, phi, c[4]) * c[5]
+                r1 = cutting._edge_bearing_kernel(d1, cohesion, gamma, phi, breadth) * strip
             if d2 > 0.0:
-                r2 = cutting._edge_bearing_kernel(d2, cohesion, gamma, phi, c[4]) * c[5]
+                r2 = cutting._edge_bearing_kernel(d2, cohesion, gamma, phi, breadth) * strip
     f_max[0], f_max[1], f_max[2] = r0, r1, r2
     frozen[0, _FROZEN_F_MAX], frozen[1, _FROZEN_F_MAX], frozen[2, _FROZEN_F_MAX] = r0, r1, r2
 

@@ -50,6 +50,7 @@ class ImplicitJointControl:
         self.values[ck.LAW["offset"]:ck.LAW["offset"] + 3] = np.asarray(offsets, dtype=float)
         self.values[ck.LAW_HAS_LIMIT] = 1.0 if self.limited else 0.0
         self.values[ck.LAW["s_range"]:ck.LAW["s_range"] + 3] = 1.0     # until set_state
+        self._constants_set = False
         self._law = None            # the controller's implicit_law() dict bound last
         self._law_state = ()
         self._gen = np.zeros(3)
@@ -62,7 +63,7 @@ class ImplicitJointControl:
         o = ck.LAW["offset"]
         return tuple(self.values[o:o + 3].tolist())
 
-    # ---- evaluation (plain numpy arrays; what the user functions call) ---------------------
+    # ---- evaluation (plain numpy arrays; the soil coupling's before its first step, tests) --
     def add_torques(self, q, q_t, t, gen) -> None:
         """Add the torques (N m) at time t (s), joint rotations q (rad) and rates q_t (rad/s;
         the first three entries are the joints') to gen[0:3]."""
@@ -109,16 +110,19 @@ class ImplicitJointControl:
     def set_state(self, t_n: float, law: dict, ref) -> None:
         """Freeze the law's state at the accepted time t_n (s): ``law`` from the controller's
         ``implicit_law()``, ``ref`` = (q_r, dq_r, ddq_r) at t_n (float arrays (3,))."""
-        if law is not self._law:
-            # a law dict not seen before: its constants (only kp, ki, kd adapt) are copied and
-            # its state entries bound.  The ASMPIDF hands the same dict every step, whose
-            # entries are views of its live state (once a run); the PID a new one each call.
+        if not self._constants_set:
+            # constants of both controllers (only kp, ki, kd adapt): set once a run
             limit = law["torque_limit"]
             v = self.values
             for name, values in (("k1", law["k1"]), ("k2", law["k2"]),
                                  ("fuzzy_gain", law["fuzzy_gain"]), ("s_range", law["s_range"]),
                                  ("limit", (0.0, 0.0, 0.0) if limit is None else limit)):
                 v[ck.LAW[name]:ck.LAW[name] + 3] = np.asarray(values, dtype=float)
+            self._constants_set = True
+        if law is not self._law:
+            # a law dict not seen before: its state entries are bound.  The ASMPIDF hands the
+            # same dict every step, whose entries are views of its live state (bound once a
+            # run); the PID a new dict each call.
             self._law = law
             self._law_state = (law["e"], law["int_e"], law["kp"], law["ki"], law["kd"])
         ck.set_implicit_state(self.values, float(t_n), ref[0], ref[1], ref[2], *self._law_state)

@@ -159,6 +159,11 @@ class Result:
         return out
 
 
+def _floats(v) -> list:
+    """v (an array or any sequence of numbers) as a list of floats."""
+    return v.tolist() if type(v) is np.ndarray else np.asarray(v, dtype=float).tolist()
+
+
 class _Log:
     """The accepted steps' samples, appended as plain floats (one tuple a step, ~1 us; numpy
     row stores cost ~2 us, issue 7) and turned into arrays once by :meth:`arrays`.
@@ -179,11 +184,11 @@ class _Log:
         return len(self._rows)
 
     def record(self, t, q, dq, ref, tau, force, segment, extra=None):
-        """One sample: t (s), q (rad), dq (rad/s), ref = (q_r, dq_r, ...), tau (N m), force
-        (N), the segment's name and the extra series' values at t (a dict the caller does
-        not reuse)."""
-        self._rows.append((t, *q.tolist(), *dq.tolist(), *ref[0].tolist(), *ref[1].tolist(),
-                           *tau.tolist(), *force.tolist()))
+        """One sample: t (s), q (rad) and dq (rad/s) as float arrays (3,) (the Simulation's
+        state), ref = (q_r, dq_r, ...), tau (N m, a float array), force (N), the segment's
+        name and the extra series' values at t (a dict the caller does not reuse)."""
+        self._rows.append((t, *q.tolist(), *dq.tolist(), *_floats(ref[0]), *_floats(ref[1]),
+                           *tau.tolist(), *_floats(force)))
         self._segments.append(segment)
         self._extras.append(extra)
 

@@ -160,14 +160,15 @@ def build_soil(scenario: Scenario, config: RunConfig, params: ExcavatorParameter
                              width=params.bucket_width, ground_y=scenario.ground_y,
                              block=(spec.x_min, spec.x_max, scenario.ground_y - spec.depth),
                              contact_stiffness=ROCK_PENALTY)
-    # The FEE's trial-wedge minimisation costs ~0.3 ms; depth and cutting direction change by
-    # ~0.1 mm and ~0.01 rad a millisecond, so the resistance is re-evaluated after every 10 ms
-    # of cutting (FEE_INTERVAL: every 10th step at h = 1 ms, every 2nd at 8 ms, every step
+    # The FEE's trial-wedge minimisation cost ~0.3 ms in numpy when this was chosen (~2 us
+    # compiled now); depth and cutting direction change by ~0.1 mm and ~0.01 rad a
+    # millisecond, so the resistance is re-evaluated after every 10 ms of cutting (FEE_INTERVAL: every 10th step at h = 1 ms, every 2nd at 8 ms, every step
     # from h = 10 ms; the step-size convergence, README Performance, includes this hold) and
     # held in between: the force then lags by at most ~1 % (for sand d(P)/P ~ 2 dd/d,
     # dd ~ 1 mm at d >= 0.2 m).  Simulated time rather than a change threshold keeps the run a
     # smooth function of its inputs (two bodies equal to round-off give the same dig to
-    # round-off).
+    # round-off).  The hold runs in the coupling's compiled step (fem_soil.kernels.
+    # resist_points; SoilCoupling._resist_reference is its plain form).
     # The bucket floor at the edge runs from the tip toward the heel (the teeth lie along the
     # bottom plate), in the bucket link frame heel_local - tip_local.
     floor_local = ExcavatorModel(params).heel_local[:2] - ExcavatorModel(params).tip_local[:2]
