@@ -580,25 +580,34 @@ def _sweep_throughput(repeats: int) -> dict:
     points = study.points()
     warm_cache(points)
     out, rows = {}, []
+
+    def once(workers):
+        with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
+            notes = []
+            t0 = time.perf_counter()
+            outcome = run_sweep(study, tmp, workers=workers, progress=False, figures=False,
+                                log=notes.append)
+            wall = time.perf_counter() - t0
+            table = outcome.table
+            info = dict(n_points=outcome.n_points, n_ok=outcome.n_ok,
+                        n_failed=outcome.n_failed, n_transient=outcome.n_transient,
+                        per_run_wall_s=table.column("wall_time_s"),     # in its worker
+                        per_run_cpu_s=table.column("cpu_time_s"),
+                        sim_time_s=table.column("sim_time_s"),
+                        messages=sorted({str(m) for m in table.column("message")}))
+            # a sweep with a failed run is no throughput measurement: never the fastest
+            return (wall if outcome.n_ok == outcome.n_points else math.inf), \
+                dict(info, wall_s=wall)
+
+    # 1 and 2 workers alternate, repeats times, and each keeps its fastest: a slow spell of
+    # the (shared) machine then costs both counts alike instead of biasing the ratio
+    timings = {1: [], 2: []}
+    for _ in range(max(1, repeats)):
+        for workers in (1, 2):
+            timings[workers].append(once(workers))
     for workers in (1, 2):
-        def once():
-            with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
-                notes = []
-                t0 = time.perf_counter()
-                outcome = run_sweep(study, tmp, workers=workers, progress=False, figures=False,
-                                    log=notes.append)
-                wall = time.perf_counter() - t0
-                table = outcome.table
-                info = dict(n_points=outcome.n_points, n_ok=outcome.n_ok,
-                            n_failed=outcome.n_failed, n_transient=outcome.n_transient,
-                            per_run_wall_s=table.column("wall_time_s"),     # in its worker
-                            per_run_cpu_s=table.column("cpu_time_s"),
-                            sim_time_s=table.column("sim_time_s"),
-                            messages=sorted({str(m) for m in table.column("message")}))
-                # a sweep with a failed run is no throughput measurement: never the fastest
-                return (wall if outcome.n_ok == outcome.n_points else math.inf), \
-                    dict(info, wall_s=wall)
-        best, info, times = best_of(repeats, once)
+        best, info = min(timings[workers], key=lambda item: item[0])
+        times = [t for t, _ in timings[workers]]
         wall = info.pop("wall_s")
         n = info["n_points"]
         ok = math.isfinite(best)
