@@ -8,8 +8,8 @@ kernel of the project in one directory named after a digest of all the files in
 compiled again once (~10 s), so kernels may call each other across files (the soil's per-step
 update calls the FEE of fem_soil.cutting, the contact kernel the controllers' law).
 
-The directory is ``__pycache__/numba-<digest>`` at the project root (ignored by git; the
-three most recently used are kept).  Where it cannot be written, numba's own locations are
+The directory is ``models/__pycache__/numba-<digest>`` (next to this file, in the source tree
+or the installed package; ignored by git; the three most recently used are kept).  Where it cannot be written, numba's own locations are
 used (the cache may then go stale across files after an edit: delete it).
 """
 from __future__ import annotations
@@ -43,7 +43,7 @@ def cache_directory() -> str | None:
     if _DIR:
         return _DIR[0]
     digest = source_digest((ROOT / name).read_bytes() for name in KERNEL_SOURCES)
-    base = ROOT / "__pycache__"
+    base = Path(__file__).resolve().parent / "__pycache__"
     path = base / f"numba-{digest}"
     try:
         path.mkdir(parents=True, exist_ok=True)
