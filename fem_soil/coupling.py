@@ -398,8 +398,7 @@ class SoilCoupling:
         size now, not inside the timed solve (their state tuples' length is the size)."""
         state = (0.0,) * self._size
         args = self._buffers[0]["kernel_args"]
-        law = np.zeros(control_kernels.LAW_SIZE)
-        law[control_kernels.LAW["s_range"]:control_kernels.LAW["s_range"] + 3] = 1.0
+        law = np.ones(control_kernels.LAW_SIZE)       # any state with a nonzero s_range
         kernels.contact_evaluate(state, state, *args, 0.0, 0.0, False, *self._kernel_out)
         kernels.contact_with_law(state, state, 0.0, law, *args, 0.0, 0.0, False,
                                  *self._kernel_out)
@@ -559,13 +558,12 @@ class SoilCoupling:
         for old, new in ((0, 1), (1, 0)):
             # soil_pre_step's arguments after (q, q_t, accept) when accepting ``old``'s step
             # and freezing into ``new`` (one tuple, not four unpacked, a step)
-            self._buffers[old]["pre_step_args"] = (
-                *self._static_args, *self._buffers[old]["accept_in"], *self._kernel_out,
-                *self._buffers[new]["freeze_out"])
+            args = (*self._static_args, *self._buffers[old]["accept_in"], *self._kernel_out,
+                    *self._buffers[new]["freeze_out"])
+            self._buffers[old]["pre_step_args"] = args
+            # soil_step's: the same, then the resistances' and the bookkeeping's
             self._buffers[old]["step_args"] = (
-                *self._static_args, *self._buffers[old]["accept_in"],
-                *self._kernel_out, *self._buffers[new]["freeze_out"],
-                self._buffers[new]["f_max"], self._resist_constants, self._resist_state,
+                *args, self._buffers[new]["f_max"], self._resist_constants, self._resist_state,
                 float(self.surface.width), float(self.capacity), self._book)
         self._flip = 0
 
